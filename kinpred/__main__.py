@@ -1,0 +1,5 @@
+import sys
+
+from kinpred.cli import main
+
+sys.exit(main())
