@@ -1,0 +1,383 @@
+"""BVH (Biovision Hierarchy) reading and writing.
+
+A BVH file has a HIERARCHY (joints, rest offsets, channels) and a MOTION table (one row a frame).
+What kinpred reads:
+- any of the six rotation channel orders per joint (ZXY for HHI-Assist, ZYX for CMU and Mixamo);
+  "Zrotation Xrotation Yrotation" means R = Rz @ Rx @ Ry, intrinsic, as in kinpred.skeleton.rotations;
+- a root with 6 channels (position and rotation, in any order among them) or 3 rotation channels;
+- End Sites (one per joint, kept in ``Skeleton.end_sites``);
+- joint-name prefixes such as ``Skeleton1:Hips`` (everything up to the last ':' is dropped);
+- tabs, CRLF, blank lines;
+- the file's length unit (``unit``: m, cm, mm, inch); everything returned is in meters.
+Angles are degrees in the file and rotation matrices in memory. Non-root joints with position channels
+are refused (KinpredError) rather than silently dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.skeleton.rotations import euler_to_rotmat, rotmat_to_euler
+from kinpred.skeleton.skeleton import Motion, Skeleton
+
+UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
+
+# Significant digits of every number written: enough for a 1e-6 round trip of meters and degrees.
+_DIGITS = 12
+# A Frame Time this close (relative) to 1/N is taken as exactly N fps: files print 0.033333 for 30 fps.
+_FPS_SNAP_TOLERANCE = 1e-4
+_AXES = ("X", "Y", "Z")
+
+
+def unit_scale(unit: str) -> float:
+    """Meters per file unit for ``unit`` in :data:`UNITS`; raise KinpredError for any other name."""
+    try:
+        return UNITS[unit]
+    except (KeyError, TypeError):
+        raise KinpredError(f"unknown unit {unit!r}; expected one of {', '.join(UNITS)}") from None
+
+
+@dataclass(frozen=True)
+class _Header:
+    """What the HIERARCHY and the two MOTION header lines say, with the column layout of a row.
+
+    rotation_columns: (J, 3) column of each joint's rotation channels, in the joint's channel order.
+    position_columns: (3,) columns of the root's X, Y, Z position channels, or None if it has none.
+    """
+
+    skeleton: Skeleton
+    frames: int
+    frames_line: int
+    fps: float
+    num_channels: int
+    rotation_columns: np.ndarray
+    position_columns: np.ndarray | None
+
+
+@dataclass
+class _Node:
+    """A joint being parsed (or an End Site, with ``joint = None``)."""
+
+    joint: int | None
+    line: int
+    offset: np.ndarray | None = None
+    has_channels: bool = False
+
+
+def _numbers(tokens: list[str], what: str, path: Path, line: int) -> np.ndarray:
+    """Parse tokens as finite floats, naming the line if one is not."""
+    try:
+        values = np.array(tokens, dtype=np.float64)
+    except ValueError:
+        raise KinpredError(f"non-numeric value in {what}: {' '.join(tokens)!r}", path, line) from None
+    if not np.isfinite(values).all():
+        raise KinpredError(f"non-finite value in {what}: {' '.join(tokens)!r}", path, line)
+    return values
+
+
+def _channel_kind_axis(token: str, path: Path, line: int) -> tuple[str, str]:
+    """``"Zrotation"`` -> ``("rotation", "Z")``; any other name than {X,Y,Z}{position,rotation} fails."""
+    lower = token.lower()
+    if len(lower) > 1 and lower[0] in "xyz" and lower[1:] in ("position", "rotation"):
+        return lower[1:], lower[0].upper()
+    raise KinpredError(f"unknown channel name {token!r} (expected e.g. Xposition or Zrotation)", path, line)
+
+
+def _strip_prefix(name: str) -> str:
+    """``"Skeleton1:Hips"`` -> ``"Hips"``: exporters (Motive, Mixamo) prefix names with the actor's."""
+    return name.rsplit(":", 1)[-1]
+
+
+def _parse_header(lines: Iterator[tuple[int, str]], path: Path, scale: float) -> _Header:
+    """Consume numbered lines up to and including ``Frame Time:``; return the parsed header."""
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[np.ndarray] = []
+    orders: list[str] = []
+    end_sites: dict[int, np.ndarray] = {}
+    rotation_columns: list[list[int]] = []
+    position_columns: np.ndarray | None = None
+    num_channels = 0
+    stack: list[_Node] = []      # open blocks, innermost last
+    pending: _Node | None = None  # a ROOT/JOINT/End Site line waiting for its '{'
+    seen_hierarchy = False
+    line_number = 0
+
+    def current(token: str) -> _Node:
+        if pending is not None or not stack:
+            raise KinpredError(f"{token} outside a joint block", path, line_number)
+        return stack[-1]
+
+    for line_number, text in lines:
+        tokens = text.split()
+        if not tokens:
+            continue
+        keyword = tokens[0]
+        if not seen_hierarchy:
+            if keyword != "HIERARCHY":
+                raise KinpredError(f"not a BVH file: expected HIERARCHY, found {keyword!r}", path, line_number)
+            seen_hierarchy = True
+        elif keyword in ("ROOT", "JOINT"):
+            if pending is not None:
+                raise KinpredError(f"expected '{{' before {keyword}", path, line_number)
+            if len(tokens) < 2:
+                raise KinpredError(f"{keyword} without a name", path, line_number)
+            if keyword == "ROOT" and names:
+                raise KinpredError("a second ROOT: kinpred reads one skeleton per file", path, line_number)
+            if keyword == "JOINT" and (not stack or stack[-1].joint is None):
+                raise KinpredError("JOINT outside a ROOT or JOINT block", path, line_number)
+            parents.append(stack[-1].joint if stack else -1)
+            names.append(_strip_prefix(" ".join(tokens[1:])))
+            pending = _Node(len(names) - 1, line_number)
+        elif keyword == "End":
+            parent = current("End Site")
+            if parent.joint is None:
+                raise KinpredError("End Site inside an End Site", path, line_number)
+            if parent.joint in end_sites:
+                raise KinpredError(f"joint {names[parent.joint]!r} has more than one End Site", path, line_number)
+            pending = _Node(None, line_number)
+        elif keyword == "{":
+            if pending is None:
+                raise KinpredError("'{' without ROOT, JOINT or End Site", path, line_number)
+            stack.append(pending)
+            pending = None
+        elif keyword == "}":
+            node = current("'}'")
+            label = "End Site" if node.joint is None else f"joint {names[node.joint]!r}"
+            if node.offset is None:
+                raise KinpredError(f"{label} has no OFFSET", path, node.line)
+            if node.joint is None:
+                end_sites[stack[-2].joint] = node.offset
+            elif not node.has_channels:
+                raise KinpredError(f"{label} has no CHANNELS", path, node.line)
+            stack.pop()
+        elif keyword == "OFFSET":
+            node = current("OFFSET")
+            if node.offset is not None or len(tokens) != 4:
+                raise KinpredError("expected one OFFSET with three numbers per block", path, line_number)
+            node.offset = _numbers(tokens[1:], "OFFSET", path, line_number) * scale
+            if node.joint is not None:
+                offsets.append(node.offset)
+        elif keyword == "CHANNELS":
+            node = current("CHANNELS")
+            if node.joint is None or node.has_channels or node.offset is None:
+                raise KinpredError("CHANNELS must follow the OFFSET of a ROOT or JOINT, once", path, line_number)
+            try:
+                declared = int(tokens[1])
+            except (IndexError, ValueError):
+                raise KinpredError("CHANNELS needs a channel count", path, line_number) from None
+            if declared != len(tokens) - 2:
+                raise KinpredError(f"CHANNELS {declared} lists {len(tokens) - 2} channel names", path, line_number)
+            kinds_axes = [_channel_kind_axis(token, path, line_number) for token in tokens[2:]]
+            rotation = [(num_channels + i, axis) for i, (kind, axis) in enumerate(kinds_axes) if kind == "rotation"]
+            position = {axis: num_channels + i for i, (kind, axis) in enumerate(kinds_axes) if kind == "position"}
+            name = names[node.joint]
+            if position and node.joint != 0:
+                raise KinpredError(f"joint {name!r} has position channels; kinpred reads translation "
+                                   "on the root only", path, line_number)
+            if sorted(axis for _, axis in rotation) != list(_AXES) or len(position) not in (0, 3) \
+                    or len(position) + 3 != declared:
+                raise KinpredError(f"joint {name!r} needs one X, Y and Z rotation channel"
+                                   + (" (and optionally X, Y, Z position)" if node.joint == 0 else ""),
+                                   path, line_number)
+            rotation_columns.append([column for column, _ in rotation])
+            orders.append("".join(axis for _, axis in rotation))
+            if position:
+                position_columns = np.array([position[axis] for axis in _AXES])
+            num_channels += declared
+            node.has_channels = True
+        elif keyword == "MOTION":
+            if not names:
+                raise KinpredError("MOTION before any ROOT", path, line_number)
+            if stack or pending is not None:
+                raise KinpredError("MOTION inside an unclosed joint block (truncated HIERARCHY?)", path, line_number)
+            break
+        else:
+            raise KinpredError(f"unexpected {keyword!r} in HIERARCHY", path, line_number)
+    else:
+        raise KinpredError("truncated file: no MOTION section", path, line_number or None)
+
+    frames, frames_line = _motion_value(lines, "Frames", path, line_number)
+    frame_time, frame_time_line = _motion_value(lines, "Frame Time", path, frames_line)
+    if not frames.isdigit():
+        raise KinpredError(f"Frames must be a non-negative integer, got {frames!r}", path, frames_line)
+    try:
+        seconds = float(frame_time)
+    except ValueError:
+        seconds = float("nan")
+    if not (np.isfinite(seconds) and seconds > 0):
+        raise KinpredError(f"Frame Time must be a positive number, got {frame_time!r}", path, frame_time_line)
+    try:
+        skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets), tuple(orders), end_sites)
+    except KinpredError as error:
+        raise KinpredError(error.message, path) from None
+    return _Header(skeleton, int(frames), frames_line, _fps_from_frame_time(seconds), num_channels,
+                   np.array(rotation_columns), position_columns)
+
+
+def _motion_value(lines: Iterator[tuple[int, str]], label: str, path: Path, after: int) -> tuple[str, int]:
+    """The value after ``label:`` on the next non-blank line, and that line's number."""
+    for line_number, text in lines:
+        if not text.strip():
+            continue
+        key, colon, value = text.partition(":")
+        if not colon or " ".join(key.split()) != label:
+            raise KinpredError(f"expected '{label}:' after MOTION", path, line_number)
+        return value.strip(), line_number
+    raise KinpredError(f"truncated file: no '{label}:' line after MOTION", path, after)
+
+
+def _fps_from_frame_time(seconds: float) -> float:
+    """1 / Frame Time, snapped to the nearest integer rate when the file printed it rounded."""
+    fps = 1.0 / seconds
+    nearest = round(fps)
+    return float(nearest) if nearest > 0 and abs(nearest - fps) <= _FPS_SNAP_TOLERANCE * fps else fps
+
+
+def _parse_rows(rows: list[tuple[int, str]], header: _Header, path: Path) -> np.ndarray:
+    """MOTION rows (line number, text) -> (F, C) float64 values, naming the line of the first bad row."""
+    if len(rows) != header.frames:
+        problem = "truncated file: " if len(rows) < header.frames else ""
+        raise KinpredError(f"{problem}Frames: says {header.frames} but the file has {len(rows)} motion rows",
+                           path, header.frames_line)
+    split = [text.split() for _, text in rows]
+    for (line_number, _), values in zip(rows, split):
+        if len(values) != header.num_channels:
+            raise KinpredError(f"motion row has {len(values)} values; the HIERARCHY declares "
+                               f"{header.num_channels} channels", path, line_number)
+    try:
+        table = np.array(split, dtype=np.float64).reshape(len(rows), header.num_channels)
+    except ValueError:
+        table = None  # find the row below, off the fast path
+    if table is None or not np.isfinite(table).all():
+        for (line_number, _), values in zip(rows, split):
+            _numbers(values, "motion row", path, line_number)
+    return table
+
+
+def _read_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """Numbered lines of a text file (universal newlines), as a KinpredError if it cannot be read."""
+    try:
+        with open(path, encoding="utf-8", newline=None) as file:
+            yield from enumerate(file, start=1)
+    except FileNotFoundError:
+        raise KinpredError("no such file", path) from None
+    except IsADirectoryError:
+        raise KinpredError("is a directory, not a BVH file", path) from None
+    except UnicodeDecodeError:
+        raise KinpredError("not a BVH file (not UTF-8 text)", path) from None
+    except OSError as error:
+        raise KinpredError(f"cannot read: {error.strerror}", path) from None
+
+
+def read_bvh_header(path: str | Path, unit: str = "m") -> tuple[Skeleton, int, float]:
+    """The skeleton (offsets in meters), the frame count and the fps, without reading the MOTION rows."""
+    path = Path(path)
+    lines = _read_lines(path)
+    header = _parse_header(lines, path, unit_scale(unit))
+    lines.close()
+    return header.skeleton, header.frames, header.fps
+
+
+def read_bvh(path: str | Path, unit: str = "m") -> Motion:
+    """Read a BVH file whose lengths are in ``unit``.
+
+    Returns a Motion in meters: root_translation (F, 3) (zeros if the root has no position channels),
+    local_rotations (F, J, 3, 3) float64, fps = 1 / Frame Time (snapped to an integer within 0.01%).
+    """
+    path = Path(path)
+    scale = unit_scale(unit)
+    lines = _read_lines(path)
+    header = _parse_header(lines, path, scale)
+    table = _parse_rows([(number, text) for number, text in lines if text.strip()], header, path)
+    frames, joints = header.frames, header.skeleton.num_joints
+    if header.position_columns is None:
+        root_translation = np.zeros((frames, 3))
+    else:
+        root_translation = table[:, header.position_columns] * scale
+    angles = torch.from_numpy(np.deg2rad(table[:, header.rotation_columns]))  # (F, J, 3), per-joint order
+    rotations = torch.empty(frames, joints, 3, 3, dtype=torch.float64)
+    orders = header.skeleton.channel_orders
+    for order in set(orders):
+        index = torch.tensor([j for j in range(joints) if orders[j] == order])
+        rotations[:, index] = euler_to_rotmat(angles[:, index], order)
+    return Motion(header.skeleton, root_translation, rotations.numpy(), header.fps)
+
+
+def _format(values: np.ndarray) -> str:
+    return " ".join(f"{value:.{_DIGITS}g}" for value in values)
+
+
+def _hierarchy_lines(skeleton: Skeleton, scale: float) -> list[str]:
+    """HIERARCHY section lines; the root gets position channels X, Y, Z before its rotations."""
+    lines = ["HIERARCHY"]
+    offsets = np.asarray(skeleton.offsets, dtype=np.float64) / scale
+
+    def block(joint: int, depth: int) -> None:
+        indent = "\t" * depth
+        rotation = " ".join(f"{axis}rotation" for axis in skeleton.channel_orders[joint])
+        channels = f"CHANNELS 6 Xposition Yposition Zposition {rotation}" if joint == 0 else f"CHANNELS 3 {rotation}"
+        lines.extend([f"{indent}{'ROOT' if joint == 0 else 'JOINT'} {skeleton.names[joint]}", f"{indent}{{",
+                      f"{indent}\tOFFSET {_format(offsets[joint])}", f"{indent}\t{channels}"])
+        for child in skeleton.children(joint):
+            block(child, depth + 1)
+        if joint in skeleton.end_sites:
+            end = np.asarray(skeleton.end_sites[joint], dtype=np.float64) / scale
+            lines.extend([f"{indent}\tEnd Site", f"{indent}\t{{", f"{indent}\t\tOFFSET {_format(end)}",
+                          f"{indent}\t}}"])
+        lines.append(f"{indent}}}")
+
+    block(0, 0)
+    return lines
+
+
+def _depth_first(parents: tuple[int, ...]) -> list[int]:
+    order, todo = [], [0]
+    while todo:
+        joint = todo.pop()
+        order.append(joint)
+        todo.extend(reversed([j for j, p in enumerate(parents) if p == joint]))
+    return order
+
+
+def write_bvh(path: str | Path, motion: Motion, unit: str = "m") -> None:
+    """Write ``motion`` as BVH with lengths in ``unit``, each joint in its own channel order, degrees.
+
+    The root has 6 channels (Xposition Yposition Zposition, then its rotations). The skeleton's joints
+    must be in depth-first order (as every BVH file's are), so that reading gives the same joint order.
+    """
+    path = Path(path)
+    scale = unit_scale(unit)
+    skeleton = motion.skeleton
+    frames, joints = motion.num_frames, skeleton.num_joints
+    if _depth_first(skeleton.parents) != list(range(joints)):
+        raise KinpredError("cannot write BVH: the skeleton's joints are not in depth-first order", path)
+    if any(len(name.split()) != 1 or ":" in name for name in skeleton.names):
+        raise KinpredError("cannot write BVH: joint names must be single words without ':'", path)
+    rotations = np.asarray(motion.local_rotations, dtype=np.float64)
+    translation = np.asarray(motion.root_translation, dtype=np.float64)
+    if rotations.shape != (frames, joints, 3, 3) or translation.shape != (frames, 3):
+        raise KinpredError(f"cannot write BVH: expected root_translation ({frames}, 3) and local_rotations "
+                           f"({frames}, {joints}, 3, 3), got {translation.shape} and {rotations.shape}", path)
+    if not (np.isfinite(rotations).all() and np.isfinite(translation).all() and motion.fps > 0):
+        raise KinpredError("cannot write BVH: non-finite values or fps <= 0", path)
+    angles = np.empty((frames, joints, 3))
+    orders = skeleton.channel_orders
+    for order in set(orders):
+        index = [j for j in range(joints) if orders[j] == order]
+        angles[:, index] = rotmat_to_euler(torch.from_numpy(rotations[:, index]), order).numpy()
+    table = np.concatenate([translation / scale, np.rad2deg(angles).reshape(frames, 3 * joints)], axis=1)
+    row = " ".join([f"%.{_DIGITS}g"] * table.shape[1])
+    lines = _hierarchy_lines(skeleton, scale)
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / motion.fps:.{_DIGITS}g}"]
+    lines += [row % tuple(values) for values in table.tolist()]
+    try:
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except OSError as error:
+        raise KinpredError(f"cannot write: {error.strerror}", path) from None
