@@ -1,0 +1,136 @@
+"""Skeleton -> URDF for one subject, and conversions between local rotations and URDF joint angles.
+
+Each non-root ball joint ``J`` with channel order e.g. ``"ZXY"`` becomes three revolute joints
+``J_z``, ``J_x``, ``J_y`` (in that order, parent to child) joined by two massless links ``J_z_link`` and
+``J_x_link``; the last one's child link is named ``J``. The first revolute joint sits at ``offsets[J]`` in
+the parent joint's link frame. Since intrinsic Euler ZXY is R = Rz(a0) @ Rx(a1) @ Ry(a2), the chain of
+revolutes reproduces the BVH rotation exactly, with the URDF angles equal to the Euler angles in the
+joint's own channel order.
+
+The root joint's link (named after the root joint) is the URDF base: its pose in the world is a
+free-flyer transform kept outside the URDF (pytorch-kinematics has no floating joint). End Sites become
+fixed joints ``J_end_fixed`` to a link ``J_end`` (for display).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import yourdfpy
+from lxml import etree
+
+from kinpred.errors import KinpredError
+from kinpred.skeleton.rotations import euler_to_rotmat, rotmat_to_euler
+from kinpred.skeleton.skeleton import Skeleton
+
+# Placeholder actuation limits: a human skeleton has no motors, but URDF requires effort and velocity on a
+# revolute joint's <limit>; the position limits (+-pi) are what matter here.
+JOINT_LIMIT = np.pi
+EFFORT_LIMIT = 1000.0  # N m
+VELOCITY_LIMIT = 100.0  # rad/s
+# A tiny inertial on each joint's link, so that dynamics code (e.g. pinocchio's ABA, simulators) sees a
+# non-singular tree; the intermediate links stay massless, which pinocchio and pytorch-kinematics accept.
+LINK_MASS = 1e-3  # kg
+LINK_INERTIA = 1e-6  # kg m^2 (diagonal)
+
+
+def urdf_joint_names(skeleton: Skeleton) -> list[str]:
+    """``<Joint>_<axis>`` for every non-root joint, three per joint in its channel order, joints in skeleton
+    order: the URDF's actuated joints in chain order (the columns of a motion CSV)."""
+    return [f"{name}_{axis.lower()}" for name, order in zip(skeleton.names[1:], skeleton.channel_orders[1:])
+            for axis in order]
+
+
+def _translation(xyz: np.ndarray) -> np.ndarray:
+    transform = np.eye(4)
+    transform[:3, 3] = xyz
+    return transform
+
+
+def _joint_link(name: str) -> yourdfpy.Link:
+    inertial = yourdfpy.Inertial(origin=np.eye(4), mass=LINK_MASS, inertia=np.eye(3) * LINK_INERTIA)
+    return yourdfpy.Link(name=name, inertial=inertial)
+
+
+def skeleton_to_urdf(skeleton: Skeleton, name: str) -> yourdfpy.URDF:
+    """The URDF of ``skeleton`` (one subject's offsets), as a yourdfpy model named ``name``."""
+    offsets = np.asarray(skeleton.offsets, dtype=np.float64)
+    links = [_joint_link(skeleton.names[0])]
+    joints = []
+    axes = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
+    for joint in range(1, skeleton.num_joints):
+        joint_name = skeleton.names[joint]
+        parent_link = skeleton.names[skeleton.parents[joint]]
+        order = skeleton.channel_orders[joint]
+        for step, axis in enumerate(order):
+            revolute = f"{joint_name}_{axis.lower()}"
+            child = joint_name if step == 2 else f"{revolute}_link"
+            links.append(_joint_link(child) if step == 2 else yourdfpy.Link(name=child))
+            origin = _translation(offsets[joint]) if step == 0 else np.eye(4)
+            limit = yourdfpy.Limit(effort=EFFORT_LIMIT, velocity=VELOCITY_LIMIT,
+                                   lower=-JOINT_LIMIT, upper=JOINT_LIMIT)
+            joints.append(yourdfpy.Joint(name=revolute, type="revolute", parent=parent_link, child=child,
+                                         origin=origin, axis=axes[axis], limit=limit))
+            parent_link = child
+    for joint, end_offset in sorted(skeleton.end_sites.items()):
+        joint_name = skeleton.names[joint]
+        links.append(yourdfpy.Link(name=f"{joint_name}_end"))
+        joints.append(yourdfpy.Joint(name=f"{joint_name}_end_fixed", type="fixed", parent=joint_name,
+                                     child=f"{joint_name}_end", origin=_translation(np.asarray(end_offset))))
+    return yourdfpy.URDF(robot=yourdfpy.Robot(name=name, links=links, joints=joints), load_meshes=False)
+
+
+def urdf_xml(skeleton: Skeleton, name: str) -> str:
+    """The URDF of ``skeleton`` as an XML string (no XML declaration, so every loader takes it as ``str``)."""
+    tree = skeleton_to_urdf(skeleton, name).write_xml()
+    return etree.tostring(tree, encoding="unicode", pretty_print=True)
+
+
+def write_urdf(path: str | Path, skeleton: Skeleton, name: str) -> Path:
+    """Write the URDF of ``skeleton`` to ``path``; returns the path."""
+    path = Path(path)
+    try:
+        skeleton_to_urdf(skeleton, name).write_xml_file(str(path))
+    except OSError as error:
+        raise KinpredError(f"cannot write URDF: {error.strerror}", path=path) from None
+    return path
+
+
+def _joints_by_order(skeleton: Skeleton) -> dict[str, list[int]]:
+    """Non-root joints grouped by channel order, so each group converts in one batched call."""
+    groups: dict[str, list[int]] = {}
+    for joint in range(1, skeleton.num_joints):
+        groups.setdefault(skeleton.channel_orders[joint], []).append(joint)
+    return groups
+
+
+def rotations_to_urdf_angles(local_rotations: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
+    """Local rotations (..., J, 3, 3) -> URDF joint angles (..., 3*(J-1)) in radians, columns in
+    :func:`urdf_joint_names` order. The root rotation (joint 0) is not part of the URDF and is dropped."""
+    if local_rotations.shape[-3:] != (skeleton.num_joints, 3, 3):
+        raise KinpredError(f"expected local rotations (..., {skeleton.num_joints}, 3, 3), "
+                           f"got {tuple(local_rotations.shape)}")
+    angles = local_rotations.new_empty(*local_rotations.shape[:-3], skeleton.num_joints - 1, 3)
+    for order, joints in _joints_by_order(skeleton).items():
+        index = torch.tensor(joints, device=local_rotations.device)
+        angles[..., index - 1, :] = rotmat_to_euler(local_rotations[..., index, :, :], order)
+    return angles.flatten(-2)
+
+
+def urdf_angles_to_rotations(angles: torch.Tensor, root_rotation: torch.Tensor,
+                             skeleton: Skeleton) -> torch.Tensor:
+    """URDF joint angles (..., 3*(J-1)) radians and the root rotation (..., 3, 3) -> local rotations
+    (..., J, 3, 3), joint 0 being ``root_rotation``."""
+    count = skeleton.num_joints - 1
+    if angles.shape[-1] != 3 * count:
+        raise KinpredError(f"expected {3 * count} URDF joint angles, got {angles.shape[-1]}")
+    per_joint = angles.unflatten(-1, (count, 3))
+    batch = torch.broadcast_shapes(per_joint.shape[:-2], root_rotation.shape[:-2])
+    rotations = angles.new_empty(*batch, skeleton.num_joints, 3, 3)
+    rotations[..., 0, :, :] = root_rotation
+    for order, joints in _joints_by_order(skeleton).items():
+        index = torch.tensor(joints, device=angles.device)
+        rotations[..., index, :, :] = euler_to_rotmat(per_joint[..., index - 1, :], order)
+    return rotations
