@@ -1,0 +1,68 @@
+"""The interface every representation implements: an agent's motion <-> a flat feature vector per frame."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.skeleton import AgentState
+
+
+class Representation(ABC):
+    """Maps an :class:`AgentState` to features (..., T, dim) and back, for one skeleton tree.
+
+    ``token_slices`` partitions [0, dim) into per-joint tokens, token 0 being the root (root translation,
+    plus the root rotation for angle representations), so token-wise models can embed joints separately.
+    """
+
+    name: str
+    is_angle: bool
+
+    def __init__(self, parents: Sequence[int]):
+        self.parents = tuple(int(p) for p in parents)
+        self.fk = ForwardKinematics(self.parents)
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.parents)
+
+    @property
+    @abstractmethod
+    def token_slices(self) -> tuple[slice, ...]:
+        """One slice per joint (root first), together covering [0, dim) in order."""
+
+    @property
+    def dim(self) -> int:
+        """Features per agent and frame."""
+        return self.token_slices[-1].stop
+
+    @abstractmethod
+    def encode(self, state: AgentState) -> torch.Tensor:
+        """(..., T, dim) features of ``state``."""
+
+    @abstractmethod
+    def decode(self, features: torch.Tensor, offsets: torch.Tensor) -> AgentState:
+        """The state described by ``features`` (..., T, dim) for a subject with ``offsets`` (..., J, 3).
+
+        The batch dims of ``offsets`` (before J) must broadcast against those of ``features`` (before T).
+        """
+
+    def _check_state(self, state: AgentState) -> None:
+        if state.positions.shape[-2:] != (self.num_joints, 3):
+            raise KinpredError(f"{self.name} representation: positions must be (..., T, {self.num_joints}, 3), "
+                               f"got {tuple(state.positions.shape)}")
+
+    def _check_features(self, features: torch.Tensor, offsets: torch.Tensor) -> None:
+        if features.shape[-1] != self.dim:
+            raise KinpredError(f"{self.name} representation: expected {self.dim} features per frame, "
+                               f"got {features.shape[-1]}")
+        if offsets.shape[-2:] != (self.num_joints, 3):
+            raise KinpredError(f"{self.name} representation: offsets must be (..., {self.num_joints}, 3), "
+                               f"got {tuple(offsets.shape)}")
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, joints={self.num_joints}, dim={self.dim})"

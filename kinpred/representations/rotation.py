@@ -1,0 +1,101 @@
+"""Joint-angle representations: root translation + one rotation encoding per joint, decoded through FK.
+
+The three encodings (rotation matrix, 6D, quaternion) differ only in how one rotation becomes numbers
+and back, so one class takes the encoding as a parameter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.representations.base import Representation
+from kinpred.representations.so3 import check_projection, project_to_so3, rot6d_to_rotmat, rotmat_to_rot6d
+from kinpred.skeleton.rotations import quat_to_rotmat, rotmat_to_quat
+from kinpred.skeleton.skeleton import AgentState
+
+_IDENTITY_QUAT = (0.0, 0.0, 0.0, 1.0)
+_MIN_QUAT_NORM = 1e-8
+
+
+def _rotmat_to_features(rotmats: torch.Tensor) -> torch.Tensor:
+    return rotmats.flatten(-2)
+
+
+def _rotmat_from_features(features: torch.Tensor, projection: str) -> torch.Tensor:
+    return project_to_so3(features.unflatten(-1, (3, 3)), projection)
+
+
+def _quat_to_features(rotmats: torch.Tensor) -> torch.Tensor:
+    """Unit quaternions (x, y, z, w) with w >= 0: q and -q are the same rotation, so pick one sign."""
+    quats = rotmat_to_quat(rotmats)
+    return torch.where(quats[..., 3:] < 0, -quats, quats)
+
+
+def _quat_from_features(features: torch.Tensor, projection: str) -> torch.Tensor:
+    """Any 4-vector -> rotation; normalizing is the projection (a zero vector means the identity)."""
+    del projection  # the quaternion's projection onto unit length is unique
+    too_short = torch.linalg.vector_norm(features, dim=-1, keepdim=True) < _MIN_QUAT_NORM
+    identity = features.new_tensor(_IDENTITY_QUAT).expand_as(features)
+    return quat_to_rotmat(torch.where(too_short, identity, features))
+
+
+@dataclass(frozen=True)
+class RotationEncoding:
+    """How one rotation (3, 3) becomes ``size`` numbers and how any ``size`` numbers become a rotation."""
+
+    name: str
+    size: int
+    to_features: Callable[[torch.Tensor], torch.Tensor]
+    from_features: Callable[[torch.Tensor, str], torch.Tensor]
+
+
+ROTATION_ENCODINGS: dict[str, RotationEncoding] = {
+    "rotmat": RotationEncoding("rotmat", 9, _rotmat_to_features, _rotmat_from_features),
+    "rot6d": RotationEncoding("rot6d", 6, rotmat_to_rot6d, rot6d_to_rotmat),
+    "quat": RotationEncoding("quat", 4, _quat_to_features, _quat_from_features),
+}
+
+
+class RotationRepresentation(Representation):
+    """Features per frame: root token = root translation (3) + root rotation (k), then k per other joint.
+
+    k = 9 (rotmat), 6 (rot6d) or 4 (quat). Decoding projects every rotation onto SO(3) (``projection``:
+    "svd" or "gram_schmidt"; quaternions are normalized) and computes positions by FK with the subject's
+    offsets, so decoded link lengths equal the offsets' exactly.
+    """
+
+    is_angle = True
+
+    def __init__(self, parents: Sequence[int], encoding: str, projection: str = "svd"):
+        super().__init__(parents)
+        if encoding not in ROTATION_ENCODINGS:
+            raise KinpredError(f"unknown rotation encoding {encoding!r}; "
+                               f"expected one of {', '.join(ROTATION_ENCODINGS)}")
+        self.encoding = ROTATION_ENCODINGS[encoding]
+        self.projection = check_projection(projection)
+        self.name = encoding
+
+    @property
+    def token_slices(self) -> tuple[slice, ...]:
+        k = self.encoding.size
+        return (slice(0, 3 + k),) + tuple(slice(3 + k * j, 3 + k * (j + 1)) for j in range(1, self.num_joints))
+
+    def encode(self, state: AgentState) -> torch.Tensor:
+        self._check_state(state)
+        if state.local_rotations is None:
+            raise KinpredError(f"{self.name} representation needs local rotations; this state has positions "
+                               "only (e.g. a position-model prediction)")
+        rotations = self.encoding.to_features(state.local_rotations)
+        return torch.cat((state.root_translation, rotations.flatten(-2)), dim=-1)
+
+    def decode(self, features: torch.Tensor, offsets: torch.Tensor) -> AgentState:
+        self._check_features(features, offsets)
+        root_translation = features[..., :3]
+        encoded = features[..., 3:].unflatten(-1, (self.num_joints, self.encoding.size))
+        rotations = self.encoding.from_features(encoded, self.projection)
+        positions = self.fk.positions(rotations, offsets[..., None, :, :], root_translation)
+        return AgentState(positions, root_translation, rotations, offsets)
