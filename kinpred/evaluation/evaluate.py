@@ -1,0 +1,206 @@
+"""Evaluate a run (a trained model or a baseline) on a set of windows: the JSON row of the report.
+
+The row's schema is fixed (see the README's "Evaluation" section)::
+
+    {"model", "representation", "split", "samples", "aggregate", "steps", "delayed", "oracle", "windows",
+     "fps", "mpjpe_mm": {"CG": {"85", "330", "580", "750", "1000", "avg"}, "CR": {...}},
+     "link_length_mm": {"CG": {"mean_abs", "std", "mean_abs_vs_calibrated", "std_vs_calibrated"}, "CR": ...},
+     "mpjpe_per_frame_mm": {"CG": [F values], "CR": [...]},
+     "link_length_per_link_mm": {"CG": {"<parent>-<child>": {the four link figures}}, "CR": ...},
+     "link_length_trace_mm": {"windows", "observed", "CG": {"<link>": {"mean": [T], "std": [T]}}, "CR": ...}}
+
+``mean_abs``/``std`` follow the paper: |length at a predicted frame - length at the last observed frame|,
+mean and std over all windows, future frames and links; the ``_vs_calibrated`` pair compares with the
+subject's calibrated lengths (the norms of the offsets) instead. The trace holds the signed deviation
+from the last observed length over every frame of the window (observed frames from the ground truth,
+future frames from the prediction) for a few links, on up to ``trace_windows`` random windows (the
+paper's Fig. 4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tqdm.auto import tqdm
+
+from kinpred.errors import KinpredError
+from kinpred.evaluation.aggregate import best_of_n
+from kinpred.evaluation.metrics import (MM_PER_M, calibrated_link_lengths, link_lengths, link_names,
+                                        mpjpe_at_horizons, pose_errors_mm)
+from kinpred.skeleton import HHI_JOINT_NAMES, AgentState
+
+AGENTS: tuple[str, ...] = ("CG", "CR")
+AGGREGATES: tuple[str, ...] = ("mean", "median", "best")
+# Links whose length is traced over the window (the paper's Fig. 4: forearm and neck).
+TRACE_LINKS: tuple[str, ...] = ("LeftForeArm-LeftHand", "Neck-Head")
+
+
+class _Moments:
+    """Running per-column mean and std (float64) over rows added in batches."""
+
+    def __init__(self, columns: int):
+        self.sum = torch.zeros(columns, dtype=torch.float64)
+        self.squares = torch.zeros(columns, dtype=torch.float64)
+        self.count = 0
+
+    def add(self, values: torch.Tensor) -> None:
+        """values: (..., columns); every leading entry is one row."""
+        rows = values.detach().reshape(-1, self.sum.shape[0]).to("cpu", torch.float64)
+        self.sum += rows.sum(dim=0)
+        self.squares += (rows * rows).sum(dim=0)
+        self.count += rows.shape[0]
+
+    @staticmethod
+    def _mean_std(total: torch.Tensor, squares: torch.Tensor, count: int) -> tuple[torch.Tensor, torch.Tensor]:
+        mean = total / count
+        return mean, (squares / count - mean * mean).clamp_min(0.0).sqrt()
+
+    def columns(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(columns,) mean and std of each column."""
+        return self._mean_std(self.sum, self.squares, self.count)
+
+    def overall(self) -> tuple[float, float]:
+        """Mean and std over every entry of every column."""
+        mean, std = self._mean_std(self.sum.sum(), self.squares.sum(), self.count * self.sum.shape[0])
+        return float(mean), float(std)
+
+
+class _AgentAccumulator:
+    """Sums for one agent's MPJPE per future frame, link deviations and link traces."""
+
+    def __init__(self, future: int, window: int, num_links: int, trace_links: Sequence[int]):
+        self.errors = _Moments(future)
+        self.vs_observed = _Moments(num_links)
+        self.vs_calibrated = _Moments(num_links)
+        self.trace_links = list(trace_links)
+        self.trace = _Moments(window * len(self.trace_links))
+
+    def add(self, predicted: AgentState, truth: AgentState, observed: int, parents: Sequence[int],
+            in_trace: torch.Tensor) -> None:
+        """predicted: the future (B, F, J, 3); truth: the whole window (B, T, J, 3); in_trace: (B,) bool."""
+        future = predicted.positions.shape[-3]
+        target = truth.positions[:, observed:observed + future].to(predicted.positions.device)
+        self.errors.add(pose_errors_mm(predicted.positions, target))
+        predicted_lengths = link_lengths(predicted.positions, parents)            # (B, F, L)
+        last_observed = link_lengths(truth.positions[:, observed - 1], parents)  # (B, L)
+        last_observed = last_observed.to(predicted_lengths.device)
+        calibrated = calibrated_link_lengths(truth.offsets).to(predicted_lengths.device)
+        self.vs_observed.add((predicted_lengths - last_observed[:, None]).abs() * MM_PER_M)
+        self.vs_calibrated.add((predicted_lengths - calibrated[:, None]).abs() * MM_PER_M)
+        if bool(in_trace.any()) and self.trace_links:
+            observed_lengths = link_lengths(truth.positions[:, :observed], parents).to(predicted_lengths.device)
+            window_lengths = torch.cat([observed_lengths, predicted_lengths], dim=1)  # (B, T, L)
+            signed = (window_lengths - last_observed[:, None]) * MM_PER_M
+            self.trace.add(signed[in_trace.to(signed.device)][..., self.trace_links])
+
+    def summary(self, fps: float, names: Sequence[str]) -> dict:
+        per_frame, _ = self.errors.columns()
+        link_mean, link_std = self.vs_observed.columns()
+        calibrated_mean, calibrated_std = self.vs_calibrated.columns()
+        mean_abs, std = self.vs_observed.overall()
+        mean_abs_calibrated, std_calibrated = self.vs_calibrated.overall()
+        per_link = {name: {"mean_abs": float(link_mean[i]), "std": float(link_std[i]),
+                           "mean_abs_vs_calibrated": float(calibrated_mean[i]),
+                           "std_vs_calibrated": float(calibrated_std[i])} for i, name in enumerate(names)}
+        trace = {}
+        if self.trace.count:
+            trace_mean, trace_std = (m.reshape(-1, len(self.trace_links)) for m in self.trace.columns())
+            trace = {names[link]: {"mean": trace_mean[:, k].tolist(), "std": trace_std[:, k].tolist()}
+                     for k, link in enumerate(self.trace_links)}
+        return {
+            "mpjpe": mpjpe_at_horizons(per_frame.tolist(), fps),
+            "per_frame": per_frame.tolist(),
+            "link_length": {"mean_abs": mean_abs, "std": std, "mean_abs_vs_calibrated": mean_abs_calibrated,
+                            "std_vs_calibrated": std_calibrated},
+            "per_link": per_link,
+            "trace": trace,
+        }
+
+
+def _joint_names(parents: Sequence[int]) -> tuple[str, ...]:
+    """HHI-Assist names for the 21-joint tree, ``joint<j>`` for any other tree."""
+    if len(parents) == len(HHI_JOINT_NAMES):
+        return HHI_JOINT_NAMES
+    return tuple(f"joint{j}" for j in range(len(parents)))
+
+
+def _representation_name(run) -> str:
+    representation = run.representation
+    return representation if isinstance(representation, str) else representation.name
+
+
+def predict_future(run, cg: AgentState, cr: AgentState, samples: int, aggregate: str, steps: int | None,
+                   delayed: bool) -> tuple[AgentState, AgentState]:
+    """One prediction per window and agent, (B, F, ...), from whole windows (B, T, ...).
+
+    aggregate "mean"/"median" combines the N samples inside the run; "best" picks, per window and agent,
+    the sample closest to the ground truth (an oracle).
+    """
+    if aggregate != "best":
+        return run.predict(cg, cr, samples=samples, steps=steps, aggregate=aggregate, delayed=delayed)
+    cg_samples, cr_samples = run.predict(cg, cr, samples=samples, steps=steps, aggregate="none",
+                                         delayed=delayed)
+    observed = cg.positions.shape[1] - cg_samples.positions.shape[2]
+    return (best_of_n(cg_samples, cg.frames(slice(observed, None)).to(cg_samples.positions.device)),
+            best_of_n(cr_samples, cr.frames(slice(observed, None)).to(cr_samples.positions.device)))
+
+
+def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int | None = None,
+             delayed: bool = False, batch_size: int = 256, progress: bool = True, split: str | None = None,
+             indices: torch.Tensor | None = None, seed: int = 0, trace_windows: int = 500) -> dict:
+    """Metrics of ``run`` on ``windows`` (a :class:`kinpred.data.WindowSet`), as the JSON row above.
+
+    run: a :class:`kinpred.training.Run` (``load_run`` or ``baseline_run``); samples: N predictions per
+    window, combined by ``aggregate`` (mean|median: a single prediction; best: the oracle best of N);
+    steps: sampler steps (None = the run's default); delayed: the partner observed longer (delayed
+    coupling); split: the split's name, recorded in the row; indices: (M,) the windows to evaluate
+    (default all); seed: fixes the sampling noise and the trace's random windows without touching the
+    caller's random state.
+    """
+    if aggregate not in AGGREGATES:
+        raise KinpredError(f"unknown aggregate {aggregate!r}; expected one of {', '.join(AGGREGATES)}")
+    if samples < 1 or batch_size < 1:
+        raise KinpredError(f"samples and batch_size must be at least 1, got {samples} and {batch_size}")
+    indices = torch.arange(len(windows)) if indices is None else torch.as_tensor(indices, dtype=torch.long)
+    if len(indices) == 0:
+        raise KinpredError(f"no windows to evaluate in split {split!r}")
+    protocol = windows.protocol
+    parents = tuple(windows.skeleton_parents)
+    names = link_names(_joint_names(parents), parents)
+    trace_links = [names.index(link) for link in TRACE_LINKS if link in names]
+    generator = torch.Generator().manual_seed(seed)
+    in_trace = torch.zeros(len(indices), dtype=torch.bool)
+    in_trace[torch.randperm(len(indices), generator=generator)[:trace_windows]] = True
+    accumulators = [_AgentAccumulator(protocol.future, protocol.window, len(names), trace_links)
+                    for _ in AGENTS]
+    with torch.random.fork_rng(), torch.no_grad(), \
+            tqdm(total=len(indices), unit="window", desc=f"evaluate {run.name}", disable=not progress) as bar:
+        torch.manual_seed(seed)
+        for start in range(0, len(indices), batch_size):
+            cg, cr = windows.get(indices[start:start + batch_size])
+            predicted = predict_future(run, cg, cr, samples, aggregate, steps, delayed)
+            for accumulator, truth, prediction in zip(accumulators, (cg, cr), predicted):
+                accumulator.add(prediction, truth, protocol.observed, parents,
+                                in_trace[start:start + batch_size])
+            bar.update(len(cg.positions))
+    summaries = [accumulator.summary(protocol.fps, names) for accumulator in accumulators]
+    by_agent = lambda key: {agent: s[key] for agent, s in zip(AGENTS, summaries)}  # noqa: E731
+    return {
+        "model": run.name,
+        "representation": _representation_name(run),
+        "split": split,
+        "samples": samples,
+        "aggregate": aggregate,
+        "steps": steps,
+        "delayed": delayed,
+        "oracle": aggregate == "best",
+        "windows": len(indices),
+        "fps": protocol.fps,
+        "mpjpe_mm": by_agent("mpjpe"),
+        "link_length_mm": by_agent("link_length"),
+        "mpjpe_per_frame_mm": by_agent("per_frame"),
+        "link_length_per_link_mm": by_agent("per_link"),
+        "link_length_trace_mm": {"windows": int(in_trace.sum()), "observed": protocol.observed,
+                                 **by_agent("trace")},
+    }
