@@ -89,9 +89,10 @@ def urdf_xml(skeleton: Skeleton, name: str) -> str:
 
 
 def write_urdf(path: str | Path, skeleton: Skeleton, name: str) -> Path:
-    """Write the URDF of ``skeleton`` to ``path``; returns the path."""
+    """Write the URDF of ``skeleton`` to ``path`` (creating its folder); returns the path."""
     path = Path(path)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         skeleton_to_urdf(skeleton, name).write_xml_file(str(path))
     except OSError as error:
         raise KinpredError(f"cannot write URDF: {error.strerror}", path=path) from None

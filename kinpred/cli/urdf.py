@@ -1,0 +1,24 @@
+"""``kinpred urdf FILE.bvh --out ROBOT.urdf [--unit U]``: the URDF of the subject recorded in a BVH file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from kinpred.skeleton.bvh import UNITS, read_bvh_header
+from kinpred.skeleton.urdf import write_urdf
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("urdf", help="write the URDF of a BVH file's skeleton")
+    parser.add_argument("bvh", type=Path, help="a .bvh file (its offsets are the subject's link lengths)")
+    parser.add_argument("--out", type=Path, required=True, help="the .urdf file to write")
+    parser.add_argument("--unit", default="m",
+                        help=f"length unit of the BVH file's numbers: {', '.join(UNITS)} (default m)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    skeleton, _, _ = read_bvh_header(args.bvh, unit=args.unit)
+    path = write_urdf(args.out, skeleton, args.bvh.stem)
+    print(f"wrote {path} ({skeleton.num_joints} joints, {3 * (skeleton.num_joints - 1)} revolute)")
+    return 0
