@@ -118,3 +118,15 @@ def test_three_way_fk_on_the_real_recording():
     eulers = np.stack([Rotation.from_matrix(motion.local_rotations[frames, j]).as_euler("ZXY")
                        for j in range(motion.skeleton.num_joints)], axis=1)
     check_three_way(motion.skeleton, eulers, motion.root_translation[frames])
+
+
+def test_bench_fk_json_reports_both_speeds_and_a_small_deviation(capsys):
+    import json
+
+    from kinpred.cli import main
+
+    assert main(["bench", "fk", "--batch", "64", "--repeats", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {"poses_per_s", "pk_poses_per_s", "ratio", "max_err_m"} <= set(result)
+    assert result["poses_per_s"] > 0 and result["pk_poses_per_s"] > 0 and result["max_err_m"] <= 1e-5
+    assert result["ratio"] == pytest.approx(result["poses_per_s"] / result["pk_poses_per_s"])

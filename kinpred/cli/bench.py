@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 
 # Modules providing ``register_bench(subparsers)``, one per benchmarked area.
-BENCH_MODULES = ()
+BENCH_MODULES = ("kinpred.skeleton.fk_bench",)
 
 
 def register(subparsers) -> None:

@@ -1,0 +1,122 @@
+"""``kinpred bench fk``: poses/s of our FK and of pytorch-kinematics on the 21-joint HHI URDF.
+
+Same poses, batch, device and dtype for both, each through its own interface: our FK (the one models and
+losses call) from local rotation matrices, root translation and offsets to world joint positions;
+pytorch-kinematics from the URDF joint angles to every link's transform relative to the URDF base (the
+free-flyer root transform is applied afterwards, outside the timing, to compare the two). Our FK starting
+from URDF angles (Euler -> rotation matrices first) is measured too, as ``angles_poses_per_s``.
+The deviation is the largest joint distance between the two.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.hhi import HHI_END_SITE_JOINTS, hhi_skeleton
+from kinpred.skeleton.rotations import euler_to_rotmat
+from kinpred.skeleton.urdf import urdf_angles_to_rotations, urdf_joint_names, urdf_xml
+
+
+@dataclass
+class FkBenchResult:
+    batch: int
+    device: str
+    dtype: str
+    poses_per_s: float
+    pk_poses_per_s: float
+    angles_poses_per_s: float
+    ratio: float
+    max_err_m: float
+
+
+def _best_seconds(call, repeats: int, device: torch.device) -> float:
+    """Best wall time of ``repeats`` calls after one warm-up call."""
+    best = float("inf")
+    for attempt in range(repeats + 1):
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        start = time.perf_counter()
+        call()
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        if attempt:
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
+def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: int = 0) -> FkBenchResult:
+    """Measure both FKs on ``batch`` random poses of a (seeded, random-offset) HHI skeleton, float32."""
+    import pytorch_kinematics as pk
+
+    dev = torch.device(device)
+    rng = np.random.default_rng(seed)
+    skeleton = hhi_skeleton(rng.normal(size=(21, 3)) * 0.15, {j: rng.normal(size=3) * 0.1 for j in HHI_END_SITE_JOINTS})
+    generator = torch.Generator().manual_seed(seed)
+    angles = ((torch.rand(batch, 60, generator=generator) * 2 - 1) * torch.pi).to(dev)
+    root_rotation = euler_to_rotmat((torch.rand(batch, 3, generator=generator) * 2 - 1) * torch.pi, "ZXY").to(dev)
+    root_translation = torch.randn(batch, 3, generator=generator).to(dev)
+    offsets = torch.as_tensor(skeleton.offsets, dtype=torch.float32, device=dev)
+    fk = ForwardKinematics(skeleton.parents)
+    chain = pk.build_chain_from_urdf(urdf_xml(skeleton, "hhi")).to(dtype=torch.float32, device=dev)
+    names = urdf_joint_names(skeleton)
+    pk_angles = angles[:, [names.index(n) for n in chain.get_joint_parameter_names()]].contiguous()
+
+    local_rotations = urdf_angles_to_rotations(angles, root_rotation, skeleton)
+
+    def ours() -> torch.Tensor:
+        return fk.positions(local_rotations, offsets, root_translation)
+
+    def ours_from_angles() -> torch.Tensor:
+        return fk.positions(urdf_angles_to_rotations(angles, root_rotation, skeleton), offsets, root_translation)
+
+    def theirs() -> dict:
+        return chain.forward_kinematics(pk_angles)
+
+    with torch.no_grad():
+        seconds = _best_seconds(ours, repeats, dev)
+        angles_seconds = _best_seconds(ours_from_angles, repeats, dev)
+        pk_seconds = _best_seconds(theirs, max(1, repeats // 2), dev)
+        links = theirs()
+        local = torch.stack([links[name].get_matrix()[:, :3, 3] for name in skeleton.names], dim=1)
+        root_position = root_translation + offsets[0]
+        pk_positions = root_position[:, None] + (root_rotation[:, None] @ local[..., None])[..., 0]
+        max_err = (ours() - pk_positions).norm(dim=-1).max().item()
+    return FkBenchResult(batch, str(dev), "float32", batch / seconds, batch / pk_seconds, batch / angles_seconds,
+                         pk_seconds / seconds, max_err)
+
+
+def register_bench(bench_subparsers) -> None:
+    parser = bench_subparsers.add_parser("fk", help="poses/s of our FK vs pytorch-kinematics (HHI URDF)")
+    parser.add_argument("--batch", type=int, default=12288, help="poses per call (default 12288 = 256 x 48)")
+    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed calls of our FK (best is kept)")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from kinpred.errors import KinpredError
+
+    if args.batch < 1 or args.repeats < 1:
+        raise KinpredError("--batch and --repeats must be positive")
+    try:
+        device = torch.device(args.device)
+    except RuntimeError:
+        raise KinpredError(f"unknown device {args.device!r}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    result = bench_fk(args.batch, args.device, args.repeats)
+    if args.json:
+        print(json.dumps(asdict(result)))
+    else:
+        print(f"FK, batch {result.batch}, {result.device}, {result.dtype}: ours {result.poses_per_s:,.0f} poses/s, "
+              f"pytorch-kinematics {result.pk_poses_per_s:,.0f} poses/s, ratio {result.ratio:.1f}; "
+              f"ours from URDF angles {result.angles_poses_per_s:,.0f} poses/s; "
+              f"max deviation {result.max_err_m:.2e} m")
+    return 0
