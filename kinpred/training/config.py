@@ -1,0 +1,293 @@
+"""The run configuration: typed dataclasses read from and written to TOML.
+
+A config file has top-level ``name`` and ``seed`` and the sections ``[data]``, ``[representation]``,
+``[model]`` (``name = "idd"`` plus the fields of that model's config dataclass,
+``kinpred.models.MODEL_CONFIGS[name]``), ``[losses]`` (``kinpred.losses.LossWeights``), ``[train]`` and
+``[sample]``. Every key is checked against the dataclass it fills: an unknown key or a value of the wrong
+type raises :class:`KinpredError` naming the file and the key. A key left out takes the default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from kinpred.errors import KinpredError
+
+REPRESENTATIONS = ("position", "rotmat", "rot6d", "quat")
+SPLITS = ("train", "val", "test", "generalization_train", "generalization_test", "pretrain")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Windowing protocol and which windows to train on.
+
+    delay_s: how much longer the partner is observed under delayed coupling (the paper's 0.5 s).
+    max_train_windows: use only this many training windows (evenly spaced over the split), None = all.
+    max_val_windows: validation windows scored after each validation epoch (evenly spaced), None = all.
+    """
+
+    observed: int = 24
+    future: int = 24
+    fps: float = 24.0
+    source_fps: float = 120.0
+    stride: int = 3
+    delayed: bool = False
+    delay_s: float = 0.5
+    train_split: Literal["train", "val", "test", "generalization_train", "generalization_test",
+                         "pretrain"] = "train"
+    val_split: Literal["train", "val", "test", "generalization_train", "generalization_test",
+                       "pretrain"] = "val"
+    max_train_windows: int | None = None
+    max_val_windows: int | None = 512
+
+    @property
+    def delay_frames(self) -> int:
+        return round(self.delay_s * self.fps)
+
+
+@dataclass(frozen=True)
+class RepresentationConfig:
+    name: Literal["position", "rotmat", "rot6d", "quat"] = "position"
+    projection: Literal["svd", "gram_schmidt"] = "svd"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation. milestones are fractions of ``epochs`` at which the learning rate is multiplied by gamma."""
+
+    epochs: int = 50
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    milestones: tuple[float, ...] = (0.75, 0.9)
+    gamma: float = 0.1
+    grad_clip: float = 1.0
+    val_every: int = 1
+    num_workers: int = 0
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    """How a trained run predicts by default (``Run.predict`` and validation MPJPE)."""
+
+    sampler: Literal["ddpm", "ddim"] = "ddim"
+    steps: int = 10
+    samples: int = 1
+    aggregate: Literal["mean", "median"] = "mean"
+
+
+def _default_loss_weights():
+    from kinpred.losses import LossWeights
+
+    return LossWeights()
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines a training run. ``model`` is an instance of ``MODEL_CONFIGS[model_name]``."""
+
+    name: str = "run"
+    seed: int = 0
+    data: DataConfig = field(default_factory=DataConfig)
+    representation: RepresentationConfig = field(default_factory=RepresentationConfig)
+    model_name: str = "idd"
+    model: Any = None
+    losses: Any = field(default_factory=_default_loss_weights)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    sample: SampleConfig = field(default_factory=SampleConfig)
+
+
+# Value checks beyond types: (section, key) -> (predicate, what it must be).
+_RANGES = {
+    ("data", "observed"): (lambda v: v >= 1, "at least 1"),
+    ("data", "future"): (lambda v: v >= 1, "at least 1"),
+    ("data", "fps"): (lambda v: v > 0, "positive"),
+    ("data", "source_fps"): (lambda v: v > 0, "positive"),
+    ("data", "stride"): (lambda v: v >= 1, "at least 1"),
+    ("data", "delay_s"): (lambda v: v >= 0, "non-negative"),
+    ("data", "max_train_windows"): (lambda v: v is None or v >= 1, "at least 1"),
+    ("data", "max_val_windows"): (lambda v: v is None or v >= 1, "at least 1"),
+    ("train", "epochs"): (lambda v: v >= 1, "at least 1"),
+    ("train", "batch_size"): (lambda v: v >= 1, "at least 1"),
+    ("train", "lr"): (lambda v: v > 0, "positive"),
+    ("train", "weight_decay"): (lambda v: v >= 0, "non-negative"),
+    ("train", "milestones"): (lambda v: all(0 < m <= 1 for m in v) and list(v) == sorted(v),
+                              "increasing fractions in (0, 1]"),
+    ("train", "gamma"): (lambda v: v > 0, "positive"),
+    ("train", "grad_clip"): (lambda v: v > 0, "positive"),
+    ("train", "val_every"): (lambda v: v >= 1, "at least 1"),
+    ("train", "num_workers"): (lambda v: v >= 0, "non-negative"),
+    ("sample", "steps"): (lambda v: v >= 1, "at least 1"),
+    ("sample", "samples"): (lambda v: v >= 1, "at least 1"),
+}
+
+
+def _type_name(hint) -> str:
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
+
+
+def _convert(value, hint, where: str, path: Path):
+    """``value`` (from TOML) checked against the type ``hint``; ints are accepted for floats."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        options = [h for h in typing.get_args(hint) if h is not type(None)]
+        for option in options:
+            try:
+                return _convert(value, option, where, path)
+            except KinpredError:
+                continue
+        raise KinpredError(f"{where} must be {' or '.join(_type_name(o) for o in options)}, got {value!r}",
+                           path=path)
+    if origin is Literal:
+        allowed = typing.get_args(hint)
+        if value not in allowed:
+            raise KinpredError(f"{where} must be one of {', '.join(map(repr, allowed))}, got {value!r}",
+                               path=path)
+        return value
+    if origin in (tuple, list):
+        args = typing.get_args(hint)
+        item = args[0] if args else Any
+        if not isinstance(value, (list, tuple)):
+            raise KinpredError(f"{where} must be a list, got {value!r}", path=path)
+        items = [_convert(v, item, f"{where}[{i}]", path) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if hint is Any:
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise KinpredError(f"{where} must be a number, got {value!r}", path=path)
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise KinpredError(f"{where} must be an integer, got {value!r}", path=path)
+        return value
+    if hint in (bool, str):
+        if not isinstance(value, hint):
+            raise KinpredError(f"{where} must be {hint.__name__}, got {value!r}", path=path)
+        return value
+    raise KinpredError(f"{where}: unsupported config type {_type_name(hint)}", path=path)
+
+
+def dataclass_from_dict(cls, values: dict, section: str, path: Path):
+    """An instance of the dataclass ``cls`` from a TOML table; unknown keys and bad types raise."""
+    if not isinstance(values, dict):
+        raise KinpredError(f"[{section}] must be a table", path=path)
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    for key in values:
+        if key not in names:
+            raise KinpredError(f"unknown key {section}.{key} (known: {', '.join(sorted(names))})", path=path)
+    kwargs = {}
+    for key, value in values.items():
+        converted = _convert(value, hints[key], f"{section}.{key}", path)
+        check = _RANGES.get((section, key))
+        if check is not None and not check[0](converted):
+            raise KinpredError(f"{section}.{key} must be {check[1]}, got {value!r}", path=path)
+        kwargs[key] = converted
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as error:  # a dataclass's own __post_init__ validation
+        raise KinpredError(f"[{section}]: {error}", path=path) from None
+    except KinpredError as error:
+        raise KinpredError(f"[{section}]: {error.message}", path=path) from None
+
+
+_SECTIONS = ("data", "representation", "train", "sample")
+
+
+def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig:
+    """A RunConfig from a parsed TOML document (see the module docstring for the layout)."""
+    from kinpred.losses import LossWeights
+    from kinpred.models import MODEL_CONFIGS
+
+    path = Path(path)
+    known = {"name", "seed", "model", "losses", *_SECTIONS}
+    for key in document:
+        if key not in known:
+            raise KinpredError(f"unknown key {key!r} (known: {', '.join(sorted(known))})", path=path)
+    top = {k: _convert(document[k], t, k, path) for k, t in (("name", str), ("seed", int)) if k in document}
+    sections = {s: dataclass_from_dict(typing.get_type_hints(RunConfig)[s], document.get(s, {}), s, path)
+                for s in _SECTIONS}
+    model_table = dict(document.get("model", {}))
+    model_name = model_table.pop("name", "idd")
+    if model_name not in MODEL_CONFIGS:
+        raise KinpredError(f"model.name must be one of {', '.join(map(repr, MODEL_CONFIGS))}, "
+                           f"got {model_name!r}", path=path)
+    model = dataclass_from_dict(MODEL_CONFIGS[model_name], model_table, "model", path)
+    losses = dataclass_from_dict(LossWeights, document.get("losses", {}), "losses", path)
+    return RunConfig(model_name=model_name, model=model, losses=losses, **top, **sections)
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read a run config from a TOML file; bad files raise KinpredError naming the file and the key."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise KinpredError(f"cannot read config: {error.strerror}", path=path) from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise KinpredError(f"not valid TOML: {error}", path=path) from None
+    return config_from_dict(document, path)
+
+
+def config_to_dict(config: RunConfig) -> dict:
+    """The TOML document of ``config``: plain values, None fields left out (they load as their default)."""
+    def table(instance) -> dict:
+        return {f.name: _plain(getattr(instance, f.name)) for f in dataclasses.fields(instance)
+                if getattr(instance, f.name) is not None}
+
+    document = {"name": config.name, "seed": config.seed}
+    for section in _SECTIONS[:2]:
+        document[section] = table(getattr(config, section))
+    document["model"] = {"name": config.model_name, **(table(config.model) if config.model is not None else {})}
+    document["losses"] = table(config.losses)
+    for section in _SECTIONS[2:]:
+        document[section] = table(getattr(config, section))
+    return document
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a valid TOML basic string
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
+
+
+def dumps_toml(document: dict) -> str:
+    """TOML text for a document of top-level scalars and one level of tables of scalars/arrays."""
+    scalars = [f"{k} = {_toml_value(v)}" for k, v in document.items() if not isinstance(v, dict)]
+    tables = [f"\n[{k}]\n" + "".join(f"{key} = {_toml_value(val)}\n" for key, val in v.items())
+              for k, v in document.items() if isinstance(v, dict)]
+    return "\n".join(scalars) + "\n" + "".join(tables)
+
+
+def save_config(config: RunConfig, path: str | Path) -> Path:
+    """Write ``config`` as TOML that :func:`load_config` reads back to an equal RunConfig."""
+    path = Path(path)
+    path.write_text(dumps_toml(config_to_dict(config)), encoding="utf-8")
+    return path

@@ -1,0 +1,71 @@
+"""Multi-process training through ``torchrun``: the process group, and helpers that are no-ops alone.
+
+``torchrun --nproc_per_node=N -m kinpred train --config C`` (or ``--nnodes``/``--rdzv-endpoint`` for several
+machines) sets RANK, WORLD_SIZE and LOCAL_RANK; :func:`init_distributed` joins the group with NCCL on
+CUDA and gloo on CPU. Each rank trains on its own shard of the windows (``DistributedSampler``), the
+gradients are averaged by ``DistributedDataParallel``, and only rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import torch
+import torch.distributed as dist
+
+from kinpred.errors import KinpredError
+
+
+@dataclass(frozen=True)
+class DistContext:
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+
+def init_distributed(device: torch.device) -> DistContext:
+    """Join the torchrun process group if WORLD_SIZE > 1 (idempotent); alone, a single-rank context."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    if world_size <= 1:
+        return DistContext()
+    if not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
+    return DistContext(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")))
+
+
+def process_device(requested: str | torch.device) -> torch.device:
+    """``auto`` → CUDA when available, else CPU; under torchrun each process takes GPU LOCAL_RANK."""
+    if isinstance(requested, torch.device):
+        return requested
+    if requested not in ("auto", "cpu", "cuda"):
+        raise KinpredError(f"device must be auto, cpu or cuda, got {requested!r}")
+    if requested == "cuda" and not torch.cuda.is_available():
+        raise KinpredError("device cuda asked for, but torch sees no CUDA GPU")
+    if requested == "cpu" or (requested == "auto" and not torch.cuda.is_available()):
+        return torch.device("cpu")
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    torch.cuda.set_device(local_rank)
+    return torch.device("cuda", local_rank)
+
+
+def all_reduce_mean(value: torch.Tensor, context: DistContext) -> torch.Tensor:
+    """The mean of ``value`` over ranks (the value itself when alone)."""
+    if not context.distributed:
+        return value
+    value = value.detach().clone()
+    dist.all_reduce(value)
+    return value / context.world_size
+
+
+def barrier(context: DistContext) -> None:
+    if context.distributed:
+        dist.barrier()

@@ -1,0 +1,176 @@
+"""A trained (or parameter-free) predictor ready to use: states in, predicted future states out.
+
+``load_run(run_dir)`` rebuilds a run from its checkpoint; ``baseline_run("zero_vel", protocol)`` wraps
+a parameter-free baseline in the same interface, so evaluation, export and prediction treat both alike.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.skeleton.hhi import HHI_PARENTS
+from kinpred.skeleton.skeleton import AgentState
+from kinpred.training.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from kinpred.training.config import DataConfig, RunConfig, config_from_dict
+
+AGGREGATES = ("mean", "median", "none")
+BASELINES = ("zero_vel", "const_vel")
+
+
+def window_masks(frames: int, observed: int, delay: int | None, agents: int = 2) -> torch.Tensor:
+    """(M, T, A) observation masks: M = 1 (the plain setting, ``delay`` None) or M = A (delayed coupling,
+    mask a predicts agent a with its partners observed ``delay`` frames longer)."""
+    from kinpred.models.masks import delayed_masks, observed_mask
+
+    if delay is None:
+        return observed_mask(frames, observed, agents)[None]
+    return delayed_masks(frames, observed, delay, agents)
+
+
+def predict_features(model, window: torch.Tensor, masks: torch.Tensor, samples: int, steps: int | None,
+                     sampler: str) -> torch.Tensor:
+    """(B, N, T, A, D) predicted normalized features from window (B, T, A, D) and masks (M, T, A).
+
+    With M = 1 every agent comes from the one prediction; with M = A (delayed coupling) agent a comes
+    from the prediction under mask a. Unobserved entries are zeroed first, so nothing about the future
+    can reach the model, whatever it reads.
+    """
+    batch = window.shape[0]
+    outputs = []
+    for mask in masks:
+        mask = mask.to(window.device).expand(batch, -1, -1)
+        visible = torch.where(mask[..., None], window, torch.zeros((), dtype=window.dtype, device=window.device))
+        outputs.append(model.predict(visible, mask, samples=samples, steps=steps, sampler=sampler))
+    if len(outputs) == 1:
+        return outputs[0]
+    return torch.stack([outputs[a][:, :, :, a] for a in range(len(outputs))], dim=3)
+
+
+def aggregate_samples(features: torch.Tensor, aggregate: str) -> torch.Tensor:
+    """(B, N, T, A, D) samples combined to (B, 1, T, A, D) by "mean" or "median", or left as they are ("none")."""
+    if aggregate == "mean":
+        return features.mean(dim=1, keepdim=True)
+    if aggregate == "median":
+        return features.median(dim=1, keepdim=True).values
+    if aggregate == "none":
+        return features
+    raise KinpredError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r} "
+                       "(the oracle best-of-N lives in kinpred.evaluation)")
+
+
+@dataclass
+class Run:
+    """A predictor with its feature codec, normalization and protocol.
+
+    name: the run's name; representation: the representation's name (``codec.representation`` is the
+    object); config: the RunConfig it was trained with (None for baselines); normalizer: None = identity.
+    """
+
+    name: str
+    model: torch.nn.Module
+    codec: object
+    normalizer: object | None
+    protocol: object
+    config: RunConfig | None = None
+    delay_frames: int = 12
+    default_sampler: str = "ddim"
+    default_steps: int | None = None
+    device: torch.device = torch.device("cpu")
+
+    @property
+    def representation(self) -> str:
+        return self.codec.representation.name
+
+    def predict(self, cg: AgentState, cr: AgentState, samples: int = 1, steps: int | None = None,
+                sampler: str | None = None, aggregate: str = "mean",
+                delayed: bool = False) -> tuple[AgentState, AgentState]:
+        """Predict the future of both agents from whole windows in the world frame.
+
+        cg, cr: states with (B, T = observed + future, ...) frames; only the observed frames are read
+        (and, when ``delayed``, the partner's next ``delay_frames``).
+        Returns (cg, cr) future states (B, F, ...) in the world frame, or (B, N, F, ...) for
+        aggregate="none". Samples are aggregated in feature space, then decoded.
+        """
+        observed, future = self.protocol.observed, self.protocol.future
+        frames = cg.positions.shape[-3]
+        if cg.positions.ndim != 4 or frames != observed + future:
+            raise KinpredError(f"run {self.name}: expected windows of shape (B, {observed + future}, J, 3), "
+                               f"got {tuple(cg.positions.shape)}")
+        if samples < 1:
+            raise KinpredError(f"samples must be at least 1, got {samples}")
+        cg, cr = cg.to(self.device), cr.to(self.device)
+        masks = window_masks(frames, observed, self.delay_frames if delayed else None)
+        with torch.no_grad():
+            features, transform = self.codec.encode(cg, cr)
+            window = features if self.normalizer is None else self.normalizer.normalize(features)
+            self.model.eval()
+            predicted = predict_features(self.model, window, masks, samples, steps or self.default_steps,
+                                         sampler or self.default_sampler)
+            predicted = aggregate_samples(predicted, aggregate)
+            if self.normalizer is not None:
+                predicted = self.normalizer.denormalize(predicted)
+            per_sample = type(transform)(transform.rotation[:, None], transform.translation[:, None])
+            states = self.codec.decode(predicted, cg.offsets[:, None], cr.offsets[:, None], per_sample)
+        futures = tuple(state.frames(slice(observed, None)) for state in states)
+        if aggregate != "none":
+            futures = tuple(_drop_sample_axis(state) for state in futures)
+        return futures
+
+
+def _drop_sample_axis(state: AgentState) -> AgentState:
+    """(B, 1, ...) -> (B, ...) for every tensor of the state."""
+    squeeze = lambda t: None if t is None else t.squeeze(1)  # noqa: E731
+    offsets = state.offsets.squeeze(1) if state.offsets.ndim == 4 else state.offsets
+    return AgentState(squeeze(state.positions), squeeze(state.root_translation),
+                      squeeze(state.local_rotations), offsets)
+
+
+def make_codec(representation: str, projection: str, parents, observed: int):
+    from kinpred.representations import PairCodec, get_representation
+
+    return PairCodec(get_representation(representation, parents=tuple(parents), projection=projection), observed)
+
+
+def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
+    """The run trained into ``run_dir`` (its ``checkpoint.pt``), on ``device``, in eval mode."""
+    from kinpred.data.protocol import Protocol
+    from kinpred.models import build_model
+    from kinpred.representations import Normalizer
+
+    run_dir = Path(run_dir)
+    device = torch.device(device)
+    state = load_checkpoint(run_dir / CHECKPOINT_NAME, map_location=device)
+    config = config_from_dict(tomllib.loads(state["config_toml"]), run_dir / CHECKPOINT_NAME)
+    protocol = Protocol(**state["protocol"])
+    codec = make_codec(config.representation.name, config.representation.projection, state["parents"],
+                       protocol.observed)
+    representation = codec.representation
+    model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
+                        protocol.observed, protocol.future, agents=2)
+    model.load_state_dict(state["model"])
+    model.to(device).eval()
+    normalizer = Normalizer.from_state_dict(state["normalizer"])  # already on device (map_location)
+    return Run(config.name, model, codec, normalizer, protocol, config, config.data.delay_frames,
+               config.sample.sampler, config.sample.steps, device)
+
+
+def baseline_run(name: str, protocol=None, parents=HHI_PARENTS, device: str | torch.device = "cpu") -> Run:
+    """Zero-Vel or Const-Vel on the position representation, with the Run interface (no normalization:
+    both baselines are affine-equivariant, so normalizing would not change their predictions)."""
+    from kinpred.data.protocol import Protocol
+    from kinpred.models import MODEL_CONFIGS, build_model
+
+    if name not in BASELINES:
+        raise KinpredError(f"baseline must be one of {', '.join(BASELINES)}, got {name!r}")
+    protocol = Protocol() if protocol is None else protocol
+    codec = make_codec("position", "svd", parents, protocol.observed)
+    representation = codec.representation
+    model = build_model(name, MODEL_CONFIGS[name](), representation.dim, representation.token_slices,
+                        protocol.observed, protocol.future, agents=2)
+    delay = round(DataConfig().delay_s * protocol.fps)
+    return Run(name, model.to(device), codec, None, protocol, None, delay, "ddim", None, torch.device(device))

@@ -1,0 +1,349 @@
+"""The training loop: windows -> normalized pair features -> model losses (+ joint-space losses) -> AdamW.
+
+A run directory holds ``config.toml``, ``checkpoint.pt`` (written atomically after every epoch: model,
+optimizer, scheduler, epoch, RNG states, config, normalizer, protocol) and ``log.csv`` (one row per epoch).
+Resuming restores all of it, so ``1 epoch + resume 1`` gives the same parameters as ``2 epochs``.
+Shuffling is a pure function of (seed, epoch) (``DistributedSampler``), single process or torchrun.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+import tomllib
+from pathlib import Path
+
+import torch
+from torch import nn
+from torch.utils.data.distributed import DistributedSampler
+from tqdm import tqdm
+
+from kinpred.errors import KinpredError
+from kinpred.skeleton.skeleton import AgentState
+from kinpred.training.checkpoint import (CHECKPOINT_NAME, load_checkpoint, rng_states, save_checkpoint,
+                                         seed_everything, set_rng_states)
+from kinpred.training.config import RunConfig, config_from_dict, config_to_dict, dumps_toml, save_config
+from kinpred.training.ddp import all_reduce_mean, barrier, init_distributed, process_device
+from kinpred.training.run import aggregate_samples, make_codec, predict_features, window_masks
+
+LOG_NAME = "log.csv"
+CONFIG_NAME = "config.toml"
+# The normalizer is fitted on at most this many training windows (evenly spaced): mean/std need no more.
+NORMALIZER_WINDOWS = 8192
+
+
+class TrainingDiverged(KinpredError):
+    """The loss or the gradient became NaN or inf; the last good checkpoint is kept."""
+
+
+class _TrainingStep(nn.Module):
+    """``forward`` = the model's training_step, so DistributedDataParallel can wrap it (DDP syncs
+    gradients of what runs through ``forward``)."""
+
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.model = model
+
+    def forward(self, window: torch.Tensor, mask: torch.Tensor):
+        output = self.model.training_step(window, mask)
+        return output.losses, output.estimate
+
+
+def evenly_spaced(count: int, limit: int | None) -> torch.Tensor:
+    """(min(count, limit),) long indices spread evenly over [0, count)."""
+    if limit is None or limit >= count:
+        return torch.arange(count)
+    return torch.linspace(0, count - 1, limit).round().long().unique()
+
+
+def batch_masks(masks: torch.Tensor, batch: int) -> torch.Tensor:
+    """(B, T, A) masks for a batch: window i gets mask i mod M of masks (M, T, A) (delayed coupling
+    trains every target agent's mask equally often)."""
+    return masks[torch.arange(batch, device=masks.device) % masks.shape[0]]
+
+
+def window_losses(step_module: nn.Module, codec, normalizer, weights, cg: AgentState, cr: AgentState,
+                  mask: torch.Tensor, observed: int) -> dict[str, torch.Tensor]:
+    """The loss terms of one batch of windows, and their weighted sum under "loss".
+
+    The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``); the
+    joint-space terms of ``weights`` (fk_position, geodesic, link_length on the decoded future,
+    feature_velocity on the features) are added where their weight is non-zero.
+    """
+    from kinpred.losses import fk_position_loss, geodesic_loss, link_length_loss, velocity_loss
+
+    features, transform = codec.encode(cg, cr)
+    target = normalizer.normalize(features)
+    model_losses, estimate = step_module(target, mask)
+    terms = dict(model_losses)
+    total = sum(value * (weights.diffusion if name == "diffusion" else 1.0) for name, value in model_losses.items())
+    joint_space = {"fk_position": weights.fk_position, "geodesic": weights.geodesic,
+                   "link_length": weights.link_length}
+    if any(joint_space.values()):
+        decoded = codec.decode(normalizer.denormalize(estimate), cg.offsets, cr.offsets, transform)
+        future = slice(observed, None)
+        pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, (cg, cr))]
+        if weights.fk_position:
+            terms["fk_position"] = sum(fk_position_loss(p, t) for p, t in pairs) / len(pairs)
+        if weights.geodesic:
+            if pairs[0][0].local_rotations is None:
+                raise KinpredError(f"losses.geodesic needs an angle representation, "
+                                   f"not {codec.representation.name!r}")
+            terms["geodesic"] = sum(geodesic_loss(p.local_rotations, t.local_rotations)
+                                    for p, t in pairs) / len(pairs)
+        if weights.link_length:
+            terms["link_length"] = sum(link_length_loss(p.positions, t.offsets, codec.representation.parents)
+                                       for p, t in pairs) / len(pairs)
+        total = total + sum(joint_space[name] * terms[name] for name in joint_space if name in terms)
+    if weights.velocity:
+        # Features are (B, T, A, D): frame-to-frame differences along T of each agent's D features.
+        terms["feature_velocity"] = velocity_loss(estimate, target, time_dim=-3)
+        total = total + weights.velocity * terms["feature_velocity"]
+    terms["loss"] = total
+    return terms
+
+
+def fit_normalizer(windows, indices: torch.Tensor, codec, batch_size: int, device: torch.device):
+    """A Normalizer fitted on the features of (at most NORMALIZER_WINDOWS of) the windows ``indices``."""
+    from kinpred.representations import Normalizer
+
+    chosen = indices[evenly_spaced(len(indices), NORMALIZER_WINDOWS)]
+    features = []
+    with torch.no_grad():
+        for start in range(0, len(chosen), batch_size):
+            cg, cr = windows.get(chosen[start:start + batch_size])
+            features.append(codec.encode(cg.to(device), cr.to(device))[0])
+    return Normalizer.fit(torch.cat(features))
+
+
+def _mpjpe_metric():
+    """G's ``mpjpe_per_frame`` when the evaluation package is installed, else None (val loss only)."""
+    try:
+        from kinpred.evaluation.metrics import mpjpe_per_frame
+    except ImportError:
+        return None
+    return mpjpe_per_frame
+
+
+def validate(model, codec, normalizer, config: RunConfig, windows, indices: torch.Tensor, masks: torch.Tensor,
+             device: torch.device) -> dict[str, float]:
+    """Validation loss (the training objective) and, where the metric exists, the sampled prediction's
+    average MPJPE (mm) per agent; random draws use a fixed seed and leave the training RNG untouched."""
+    metric = _mpjpe_metric()
+    step_module = _TrainingStep(model)
+    totals: dict[str, float] = {}
+    count = 0
+    model.eval()
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []), torch.no_grad():
+        torch.manual_seed(config.seed)
+        for start in range(0, len(indices), config.train.batch_size):
+            cg, cr = (s.to(device) for s in windows.get(indices[start:start + config.train.batch_size]))
+            batch = cg.positions.shape[0]
+            mask = batch_masks(masks.to(device), batch)
+            losses = window_losses(step_module, codec, normalizer, config.losses, cg, cr, mask,
+                                   config.data.observed)
+            totals["val_loss"] = totals.get("val_loss", 0.0) + float(losses["loss"]) * batch
+            if metric is not None:
+                features, transform = codec.encode(cg, cr)
+                predicted = predict_features(model, normalizer.normalize(features), masks, config.sample.samples,
+                                             config.sample.steps, config.sample.sampler)
+                predicted = normalizer.denormalize(aggregate_samples(predicted, config.sample.aggregate)[:, 0])
+                future = slice(config.data.observed, None)
+                for agent, state, truth in zip(("cg", "cr"), codec.decode(predicted, cg.offsets, cr.offsets,
+                                                                          transform), (cg, cr)):
+                    error = metric(state.positions[:, future], truth.positions[:, future]).mean()
+                    key = f"val_mpjpe_{agent}_mm"
+                    totals[key] = totals.get(key, 0.0) + float(error) * batch
+            count += batch
+    model.train()
+    return {key: value / max(count, 1) for key, value in totals.items()}
+
+
+def _tensorboard(out_dir: Path):
+    """A SummaryWriter when tensorboard is installed (optional), else None."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(out_dir / "tensorboard"))
+
+
+def _append_log(path: Path, row: dict) -> None:
+    """Append one row to the CSV log, keeping the header of an existing log (a resumed run)."""
+    exists = path.is_file() and path.stat().st_size > 0
+    if exists:
+        with path.open(newline="") as file:
+            fieldnames = next(csv.reader(file))
+    else:
+        fieldnames = list(row)
+    with path.open("a", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=fieldnames, extrasaction="ignore")
+        if not exists:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def _check_resumable(state: dict, config: RunConfig, checkpoint: Path) -> None:
+    saved = config_from_dict(tomllib.loads(state["config_toml"]), checkpoint)
+    if config_to_dict(saved) != config_to_dict(config):
+        raise KinpredError("the config differs from the one this run was trained with "
+                           "(resume continues a run unchanged; use a new --out for a new run)", path=checkpoint)
+
+
+def train(config: RunConfig, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
+          epochs: int | None = None, resume: bool = False, progress: bool = True) -> Path:
+    """Train ``config`` on the windows of the dataset ``data_dir`` into the run directory ``out_dir``.
+
+    device: auto|cpu|cuda (under torchrun, each process takes GPU LOCAL_RANK); epochs: overrides
+    ``config.train.epochs``; resume: continue from ``out_dir/checkpoint.pt``. Returns ``out_dir``.
+    Raises TrainingDiverged (a KinpredError) on a NaN/inf loss or gradient, keeping the last checkpoint.
+    """
+    from kinpred.data.protocol import Protocol
+    from kinpred.data.windows import load_windows
+
+    context = init_distributed(process_device(device))
+    data = config.data
+    protocol = Protocol(data.source_fps, data.fps, data.observed, data.future, data.stride)
+    # Rank 0 loads first so that it alone builds the window cache; the others then read it.
+    windows = {}
+    for turn in ("main", "others"):
+        if context.is_main == (turn == "main"):
+            windows = {split: load_windows(data_dir, split, protocol, progress=progress and context.is_main)
+                       for split in dict.fromkeys((data.train_split, data.val_split))}
+        barrier(context)
+    return train_on_windows(config, windows[data.train_split], windows[data.val_split], out_dir, device,
+                            epochs, resume, progress)
+
+
+def train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: str | Path,
+                     device: str | torch.device = "auto", epochs: int | None = None, resume: bool = False,
+                     progress: bool = True) -> Path:
+    """:func:`train` on given WindowSets (``val_windows`` may be None: no validation)."""
+    from kinpred.models import build_model
+
+    if epochs is not None:
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, epochs=epochs))
+    device = process_device(device)
+    context = init_distributed(device)
+    out_dir = Path(out_dir)
+    checkpoint_path = out_dir / CHECKPOINT_NAME
+    state = None
+    if resume:
+        state = load_checkpoint(checkpoint_path, map_location=device)
+        _check_resumable(state, config, checkpoint_path)
+    elif checkpoint_path.exists():
+        raise KinpredError("this run directory already has a checkpoint: pass --resume to continue it, "
+                           "or choose another --out", path=out_dir)
+    if context.is_main:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        save_config(config, out_dir / CONFIG_NAME)
+
+    data = config.data
+    if len(train_windows) == 0:
+        raise KinpredError(f"the training split {data.train_split!r} has no windows")
+    protocol = train_windows.protocol
+    if (protocol.observed, protocol.future) != (data.observed, data.future):
+        raise KinpredError(f"windows have {protocol.observed} + {protocol.future} frames, the config asks for "
+                           f"data.observed = {data.observed} and data.future = {data.future}")
+    train_indices = evenly_spaced(len(train_windows), data.max_train_windows)
+    val_indices = evenly_spaced(0 if val_windows is None else len(val_windows), data.max_val_windows)
+
+    parents = tuple(train_windows.skeleton_parents)
+    codec = make_codec(config.representation.name, config.representation.projection, parents, data.observed)
+    representation = codec.representation
+    seed_everything(config.seed)
+    model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
+                        data.observed, data.future, agents=2).to(device)
+    if not model.is_learned:
+        raise KinpredError(f"model {config.model_name!r} has no parameters to train; "
+                           f"evaluate it with --baseline {config.model_name}")
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.train.lr, weight_decay=config.train.weight_decay)
+    milestones = sorted({max(1, round(m * config.train.epochs)) for m in config.train.milestones})
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones, gamma=config.train.gamma)
+
+    if state is None:
+        normalizer = fit_normalizer(train_windows, train_indices, codec, config.train.batch_size, device)
+        start_epoch, step = 0, 0
+        # Different noise per rank; the same initial weights everywhere (DDP broadcasts rank 0's anyway).
+        seed_everything(config.seed + 1_000_003 * context.rank)
+    else:
+        from kinpred.representations import Normalizer
+
+        normalizer = Normalizer.from_state_dict(state["normalizer"])
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        start_epoch, step = int(state["epoch"]), int(state["step"])
+        set_rng_states(state["rng"])
+
+    step_module = _TrainingStep(model)
+    if context.distributed:
+        step_module = nn.parallel.DistributedDataParallel(
+            step_module, device_ids=[device.index] if device.type == "cuda" else None)
+    masks = window_masks(protocol.window, data.observed, data.delay_frames if data.delayed else None).to(device)
+    sampler = DistributedSampler(range(len(train_indices)), num_replicas=context.world_size, rank=context.rank,
+                                 shuffle=True, seed=config.seed, drop_last=False)
+    writer = _tensorboard(out_dir) if context.is_main else None
+
+    def checkpoint_state(epoch: int) -> dict:
+        return {"format": 1, "config_toml": dumps_toml(config_to_dict(config)), "epoch": epoch, "step": step,
+                "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(), "rng": rng_states(),
+                "normalizer": normalizer.state_dict(), "protocol": dataclasses.asdict(protocol),
+                "parents": list(parents)}
+
+    model.train()
+    for epoch in range(start_epoch, config.train.epochs):
+        sampler.set_epoch(epoch)
+        order = train_indices[torch.tensor(list(sampler), dtype=torch.long)]
+        sums: dict[str, float] = {}
+        seen, started = 0, time.perf_counter()
+        with tqdm(total=len(order) * context.world_size, unit="window", leave=False,
+                  desc=f"{config.name} epoch {epoch + 1}/{config.train.epochs}",
+                  disable=not (progress and context.is_main)) as bar:
+            for batch_indices in order.split(config.train.batch_size):
+                cg, cr = (s.to(device) for s in train_windows.get(batch_indices))
+                batch = len(batch_indices)
+                losses = window_losses(step_module, codec, normalizer, config.losses, cg, cr,
+                                       batch_masks(masks, batch), data.observed)
+                optimizer.zero_grad(set_to_none=True)
+                losses["loss"].backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.train.grad_clip)
+                health = all_reduce_mean(torch.stack([losses["loss"].detach(), grad_norm.detach()]), context)
+                if not bool(torch.isfinite(health).all()):
+                    kept = (f"the last good checkpoint (after epoch {epoch}) is kept" if epoch
+                            else "no epoch finished, so there is no checkpoint")
+                    raise TrainingDiverged(
+                        f"training diverged at epoch {epoch + 1}, step {step + 1}: loss {float(health[0])}, "
+                        f"gradient norm {float(health[1])}; {kept}; try a lower train.lr", path=out_dir)
+                optimizer.step()
+                step += 1
+                seen += batch
+                for name, value in losses.items():
+                    sums[name] = sums.get(name, 0.0) + float(value.detach()) * batch
+                rate = seen * context.world_size / (time.perf_counter() - started)
+                bar.set_postfix(loss=f"{float(health[0]):.4f}", windows_per_s=f"{rate:.1f}")
+                bar.update(batch * context.world_size)
+        lr = optimizer.param_groups[0]["lr"]
+        scheduler.step()
+        row = {"epoch": epoch + 1, "step": step, "lr": lr,
+               **{name: value / max(seen, 1) for name, value in sums.items()},
+               "windows_per_s": seen * context.world_size / (time.perf_counter() - started)}
+        if context.is_main:
+            if len(val_indices) and (epoch + 1) % config.train.val_every == 0:
+                row.update(validate(model, codec, normalizer, config, val_windows, val_indices, masks, device))
+            _append_log(out_dir / LOG_NAME, row)
+            if writer is not None:
+                for name, value in row.items():
+                    if name not in ("epoch", "step"):
+                        writer.add_scalar(name, value, step)
+            save_checkpoint(checkpoint_path, checkpoint_state(epoch + 1))
+            if progress:
+                shown = ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step"))
+                tqdm.write(f"{config.name} epoch {epoch + 1}/{config.train.epochs}: {shown}")
+        barrier(context)
+    if writer is not None:
+        writer.close()
+    return out_dir
+

@@ -1,0 +1,159 @@
+"""Trainer: resume equivalence, NaN guard, atomic checkpoints, and a train + predict round trip."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from kinpred.data.protocol import Protocol
+from kinpred.data.windows import StackedFrames, WindowSet
+from kinpred.errors import KinpredError
+from kinpred.models import IDDConfig
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.hhi import HHI_PARENTS
+from kinpred.skeleton.rotations import rotvec_to_rotmat
+from kinpred.training import (CHECKPOINT_NAME, DataConfig, RunConfig, TrainConfig, TrainingDiverged,
+                              load_checkpoint, load_run, save_checkpoint)
+from kinpred.training.trainer import train_on_windows
+
+PROTOCOL = Protocol(observed=6, future=6, stride=2)
+
+
+def smooth_windows(takes: int = 2, frames: int = 40, seed: int = 0) -> WindowSet:
+    """A WindowSet of two agents whose joints swing sinusoidally (positions by FK), for trainer tests that
+    exercise the loop, not the data pipeline."""
+    generator = torch.Generator().manual_seed(seed)
+    joints = len(HHI_PARENTS)
+    fk = ForwardKinematics(HHI_PARENTS)
+    time = torch.arange(takes * frames, dtype=torch.float32)[:, None, None]
+    agents = []
+    for agent in range(2):
+        amplitude = 0.3 * torch.rand(1, joints, 3, generator=generator)
+        phase = 6.3 * torch.rand(1, joints, 3, generator=generator)
+        rotations = rotvec_to_rotmat(amplitude * torch.sin(0.15 * time + phase))
+        offsets = 0.1 + 0.1 * torch.rand(takes, joints, 3, generator=generator)
+        translation = torch.stack([0.01 * time[:, 0, 0] + agent, torch.full_like(time[:, 0, 0], 0.9),
+                                   torch.zeros_like(time[:, 0, 0])], dim=-1)
+        per_frame_offsets = offsets.repeat_interleave(frames, dim=0)
+        positions = fk.positions(rotations, per_frame_offsets, translation)
+        agents.append(StackedFrames(translation, rotations, positions, offsets))
+    starts = PROTOCOL.window_starts(frames)
+    window_take = torch.arange(takes).repeat_interleave(len(starts))
+    window_start = torch.tensor(starts).repeat(takes)
+    return WindowSet([], PROTOCOL, HHI_PARENTS, torch.arange(takes) * frames, window_take, window_start,
+                     tuple(agents))
+
+
+def tiny_config(**train) -> RunConfig:
+    model = IDDConfig(blocks=1, channels=16, heads=2, ff=16, step_embedding=16, frame_embedding=16,
+                      feature_embedding=4, dct_coefficients=8, steps=10)
+    return RunConfig(name="tiny", seed=3, data=DataConfig(observed=6, future=6, stride=2, max_val_windows=8),
+                     model_name="idd", model=model,
+                     train=TrainConfig(**{"epochs": 2, "batch_size": 8, **train}),
+                     sample=dataclasses.replace(RunConfig().sample, steps=3))
+
+
+class _KilledAfterCheckpoint(Exception):
+    """Stands in for the process being killed right after a checkpoint was written."""
+
+
+def _kill_after_first_checkpoint(monkeypatch):
+    import kinpred.training.trainer as trainer
+
+    def save_then_die(path, state):
+        save_checkpoint(path, state)
+        raise _KilledAfterCheckpoint
+
+    monkeypatch.setattr(trainer, "save_checkpoint", save_then_die)
+
+
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch):
+    windows = smooth_windows()
+    config = tiny_config()
+    straight = train_on_windows(config, windows, windows, tmp_path / "straight", device="cpu", progress=False)
+    with monkeypatch.context() as patch:
+        _kill_after_first_checkpoint(patch)
+        with pytest.raises(_KilledAfterCheckpoint):
+            train_on_windows(config, windows, windows, tmp_path / "resumed", device="cpu", progress=False)
+    after_first_epoch = load_checkpoint(tmp_path / "resumed" / CHECKPOINT_NAME)
+    assert after_first_epoch["epoch"] == 1
+    resumed = train_on_windows(config, windows, windows, tmp_path / "resumed", device="cpu", resume=True,
+                               progress=False)
+    a = load_checkpoint(straight / CHECKPOINT_NAME)
+    b = load_checkpoint(resumed / CHECKPOINT_NAME)
+    assert a["epoch"] == b["epoch"] == 2 and a["step"] == b["step"] == 8
+    assert a["model"].keys() == b["model"].keys()
+    for name in a["model"]:
+        assert torch.equal(a["model"][name], b["model"][name]), name
+    # The second epoch moved the weights: the equality is not that of two runs that stopped learning.
+    assert any(not torch.equal(after_first_epoch["model"][name], b["model"][name]) for name in b["model"])
+    with (resumed / "log.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert [int(row["epoch"]) for row in rows] == [1, 2]
+
+
+def test_resume_refuses_a_changed_config_and_fresh_run_refuses_existing_checkpoint(tmp_path):
+    windows = smooth_windows()
+    run = train_on_windows(tiny_config(epochs=1), windows, None, tmp_path / "run", device="cpu", progress=False)
+    with pytest.raises(KinpredError, match="already has a checkpoint"):
+        train_on_windows(tiny_config(epochs=1), windows, None, run, device="cpu", progress=False)
+    with pytest.raises(KinpredError, match="config differs"):
+        train_on_windows(tiny_config(epochs=1, lr=5e-4), windows, None, run, device="cpu", resume=True,
+                         progress=False)
+
+
+def test_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    from kinpred.models.idd import IDD
+
+    original = IDD.training_step
+    calls = []
+
+    def poisoned(self, window, mask):
+        output = original(self, window, mask)
+        calls.append(1)
+        if len(calls) > 5:  # epoch 1 has 4 steps; the second step of epoch 2 goes NaN
+            output.losses["diffusion"] = output.losses["diffusion"] * math.nan
+        return output
+
+    monkeypatch.setattr(IDD, "training_step", poisoned)
+    windows = smooth_windows()
+    with pytest.raises(TrainingDiverged, match=r"diverged at epoch 2, step 6.*after epoch 1\) is kept"):
+        train_on_windows(tiny_config(), windows, None, tmp_path / "run", device="cpu", progress=False)
+    state = load_checkpoint(tmp_path / "run" / CHECKPOINT_NAME)
+    assert state["epoch"] == 1 and state["step"] == 4
+    assert all(bool(torch.isfinite(v).all()) for v in state["model"].values())
+    load_run(tmp_path / "run")  # still a usable run
+
+
+def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
+    import kinpred.training.checkpoint as checkpoint
+
+    path = tmp_path / CHECKPOINT_NAME
+    save_checkpoint(path, {"weights": torch.arange(3.0)})
+    real_save = torch.save
+
+    def crash_mid_write(obj, file):
+        real_save({"weights": torch.arange(1000.0)}, file)
+        file.truncate(file.tell() // 2)  # half a file on disk, then the "power cut"
+        raise OSError("simulated crash while writing")
+
+    monkeypatch.setattr(checkpoint.torch, "save", crash_mid_write)
+    with pytest.raises(OSError, match="simulated crash"):
+        save_checkpoint(path, {"weights": torch.arange(1000.0)})
+    monkeypatch.undo()
+    assert torch.equal(load_checkpoint(path)["weights"], torch.arange(3.0))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [CHECKPOINT_NAME]
+
+
+def test_truncated_checkpoint_is_a_clear_error(tmp_path):
+    path = tmp_path / CHECKPOINT_NAME
+    save_checkpoint(path, {"weights": torch.arange(1000.0)})
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(KinpredError, match="not a readable kinpred checkpoint"):
+        load_checkpoint(path)
+    with pytest.raises(KinpredError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
