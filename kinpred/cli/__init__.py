@@ -19,6 +19,8 @@ COMMAND_MODULES = (
     "urdf",
     "export",
     "bench",
+    "evaluate",
+    "experiment",
 )
 
 

@@ -1,0 +1,359 @@
+"""Experiment plans: a matrix of runs trained (or reused) and evaluated into ``results.json`` and a report.
+
+A plan is a TOML file::
+
+    name = "cpu"
+    description = "what the plan is for"
+    seed = 0                  # sampling noise and the random evaluation subset
+    max_eval_windows = 2000   # evaluate a random subset of each split (omit: every window)
+    batch_size = 256          # evaluation batch
+    epochs = 3                # optional: overrides every run config's train.epochs
+    max_train_windows = 4000  # optional: overrides every run config's data.max_train_windows
+    animate = "IDD 6D + FK"   # optional: the entry whose prediction the GIF shows
+
+    [protocol]                # the evaluation windows (kinpred.data.Protocol fields; defaults: the paper's)
+    stride = 3
+
+    [defaults]                # entry fields shared by every entry
+    split = "test"
+
+    [[entries]]
+    name = "Zero-Vel"         # the row's label
+    baseline = "zero_vel"     # or: config = "../cpu/idd_position.toml" (relative to the plan file)
+    split = "test"            # test | val | generalization (task 3, the paper's generalization test)
+    delayed = false           # evaluate with the partner observed longer (delayed coupling)
+    samples = 1
+    aggregate = "mean"        # mean | median | best (best is the oracle best of N)
+    steps = 10                # sampler steps (omit: the run's default)
+    paper = "Zero-Vel"        # the paper's row to print beside this one (kinpred.evaluation.paper)
+    compare = "IDD positions" # optional: the entry this one is compared with (delayed, generalization)
+
+Entries that name the same config share one run, trained once into ``<out>/runs/<config stem>``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.evaluation.evaluate import AGGREGATES, evaluate
+
+# The plan's split names and the data splits (kinpred.data.splits) they evaluate on.
+EVALUATION_SPLITS: dict[str, str] = {"test": "test", "val": "val", "generalization": "generalization_test"}
+RESULTS_NAME = "results.json"
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    """One row of the plan: a run (a config to train, or a baseline) and how it is evaluated."""
+
+    name: str
+    config: Path | None = None
+    baseline: str | None = None
+    split: str = "test"
+    delayed: bool = False
+    samples: int = 1
+    aggregate: str = "mean"
+    steps: int | None = None
+    paper: str | None = None
+    compare: str | None = None
+
+    @property
+    def run_key(self) -> str:
+        """The run directory name: the config's stem, or the baseline's name."""
+        return self.config.stem if self.config is not None else str(self.baseline)
+
+
+@dataclass(frozen=True)
+class Plan:
+    name: str
+    entries: tuple[PlanEntry, ...]
+    description: str = ""
+    seed: int = 0
+    max_eval_windows: int | None = None
+    batch_size: int = 256
+    epochs: int | None = None
+    max_train_windows: int | None = None
+    animate: str | None = None
+    protocol: dict = dataclasses.field(default_factory=dict)
+    path: Path | None = None
+
+
+_ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
+                "aggregate": str, "steps": int, "paper": str, "compare": str}
+_PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
+               "epochs": int, "max_train_windows": int, "animate": str, "protocol": dict, "defaults": dict,
+               "entries": list}
+_PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
+
+
+def _checked(table: dict, types: dict, where: str, path: Path) -> dict:
+    """``table`` with every key known and every value of its type (bools are not ints)."""
+    if not isinstance(table, dict):
+        raise KinpredError(f"{where} must be a table", path=path)
+    for key, value in table.items():
+        if key not in types:
+            raise KinpredError(f"unknown key {where}.{key} (known: {', '.join(sorted(types))})", path=path)
+        expected = types[key]
+        if isinstance(value, bool) and expected is not bool or not isinstance(value, expected):
+            raise KinpredError(f"{where}.{key} has the wrong type: {value!r}", path=path)
+    return table
+
+
+def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
+    values = {**defaults, **_checked(table, _ENTRY_TYPES, where, path)}
+    if "name" not in values:
+        raise KinpredError(f"{where} has no name", path=path)
+    if ("config" in values) == ("baseline" in values):
+        raise KinpredError(f"{where} ({values['name']}) needs exactly one of config and baseline", path=path)
+    if "config" in values:
+        config = Path(values["config"])
+        values["config"] = config if config.is_absolute() else (path.parent / config).resolve()
+    if values.get("baseline") not in (None, "zero_vel", "const_vel"):
+        raise KinpredError(f"{where}.baseline must be zero_vel or const_vel, got {values['baseline']!r}", path=path)
+    if values.get("split", "test") not in EVALUATION_SPLITS:
+        raise KinpredError(f"{where}.split must be one of {', '.join(EVALUATION_SPLITS)}, "
+                           f"got {values['split']!r}", path=path)
+    if values.get("aggregate", "mean") not in AGGREGATES:
+        raise KinpredError(f"{where}.aggregate must be one of {', '.join(AGGREGATES)}", path=path)
+    if values.get("samples", 1) < 1 or values.get("steps", 1) < 1:
+        raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
+    return PlanEntry(**values)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """A :class:`Plan` from a TOML file; unknown keys, wrong types and bad references raise KinpredError."""
+    path = Path(path)
+    try:
+        document = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise KinpredError("plan file not found", path=path) from None
+    except tomllib.TOMLDecodeError as error:
+        raise KinpredError(f"not valid TOML: {error}", path=path) from None
+    _checked(document, _PLAN_TYPES, "plan", path)
+    defaults = _checked(document.pop("defaults", {}), _ENTRY_TYPES, "defaults", path)
+    protocol = _checked(document.pop("protocol", {}), _PROTOCOL_TYPES, "protocol", path)
+    tables = document.pop("entries", [])
+    if not tables:
+        raise KinpredError("the plan has no [[entries]]", path=path)
+    entries = tuple(_entry(table, defaults, f"entries[{i}]", path) for i, table in enumerate(tables))
+    names = [entry.name for entry in entries]
+    if len(set(names)) != len(names):
+        raise KinpredError("entry names must be unique", path=path)
+    for entry in entries:
+        if entry.compare is not None and entry.compare not in names:
+            raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
+    if document.get("animate") is not None and document["animate"] not in names:
+        raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
+    if "name" not in document:
+        document["name"] = path.stem
+    return Plan(entries=entries, protocol=protocol, path=path, **document)
+
+
+def evaluation_protocol(plan: Plan):
+    """The :class:`kinpred.data.protocol.Protocol` of the plan's evaluation windows."""
+    from kinpred.data.protocol import Protocol
+
+    return Protocol(**plan.protocol)
+
+
+def entry_config(entry: PlanEntry, plan: Plan):
+    """The entry's RunConfig with the plan's overrides (epochs, max_train_windows) applied."""
+    from kinpred.training.config import load_config
+
+    config = load_config(entry.config)
+    if plan.epochs is not None:
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, epochs=plan.epochs))
+    if plan.max_train_windows is not None:
+        config = dataclasses.replace(config, data=dataclasses.replace(
+            config.data, max_train_windows=plan.max_train_windows))
+    return config
+
+
+def _is_finished(run_dir: Path, config) -> bool:
+    """True if ``run_dir`` holds a checkpoint of ``config`` trained for all its epochs."""
+    from kinpred.training.checkpoint import CHECKPOINT_NAME, load_checkpoint
+    from kinpred.training.config import config_from_dict, config_to_dict
+
+    checkpoint = run_dir / CHECKPOINT_NAME
+    if not checkpoint.is_file():
+        return False
+    state = load_checkpoint(checkpoint)
+    saved = config_from_dict(tomllib.loads(state["config_toml"]), checkpoint)
+    return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
+
+
+def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool):
+    """The entry's :class:`kinpred.training.Run`: a baseline, a finished run reused, or one trained now.
+
+    An unfinished run of the same config is resumed; a run directory holding a different config is an
+    error (kinpred never overwrites a run).
+    """
+    from kinpred.training import baseline_run, load_run, train
+    from kinpred.training.checkpoint import CHECKPOINT_NAME
+
+    protocol = evaluation_protocol(plan)
+    if entry.baseline is not None:
+        return baseline_run(entry.baseline, protocol, device="cpu" if device == "auto" else device)
+    config = entry_config(entry, plan)
+    data = config.data
+    if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
+        raise KinpredError(f"run {config.name} uses {data.observed}+{data.future} frames at {data.fps:g} fps "
+                           f"but the plan evaluates {protocol.observed}+{protocol.future} at {protocol.fps:g}",
+                           path=entry.config)
+    run_dir = runs_dir / entry.run_key
+    if not _is_finished(run_dir, config):
+        train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
+              progress=progress)
+    return load_run(run_dir, device="cpu" if device == "auto" else device)
+
+
+def evaluation_indices(count: int, limit: int | None, seed: int) -> torch.Tensor:
+    """(M,) a seeded random subset of ``limit`` of ``count`` windows, sorted; all of them if limit is None."""
+    if limit is None or limit >= count:
+        return torch.arange(count)
+    generator = torch.Generator().manual_seed(seed)
+    return torch.randperm(count, generator=generator)[:limit].sort().values
+
+
+@dataclass
+class PlanResults:
+    """rows: the :func:`kinpred.evaluation.evaluate` rows plus ``name``, ``paper``, ``compare``,
+    ``baseline``, ``config``; runs: the Run of each entry by name; windows: the WindowSet of each split."""
+
+    rows: list[dict]
+    runs: dict[str, object]
+    windows: dict[str, object]
+
+
+def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
+             progress: bool = True) -> PlanResults:
+    """Train or reuse every run of ``plan``, evaluate every entry, write ``<out>/results.json``."""
+    from kinpred.data import load_windows
+
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    protocol = evaluation_protocol(plan)
+    runs: dict[str, object] = {}
+    by_key: dict[str, object] = {}
+    windows: dict[str, object] = {}
+    rows = []
+    for entry in plan.entries:
+        if entry.run_key not in by_key:
+            by_key[entry.run_key] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress)
+        runs[entry.name] = run = by_key[entry.run_key]
+        if entry.split not in windows:
+            windows[entry.split] = load_windows(data_dir, EVALUATION_SPLITS[entry.split], protocol,
+                                                progress=progress)
+        split_windows = windows[entry.split]
+        indices = evaluation_indices(len(split_windows), plan.max_eval_windows, plan.seed)
+        row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
+                       delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
+                       indices=indices, seed=plan.seed)
+        rows.append({"name": entry.name, "paper": entry.paper, "compare": entry.compare,
+                     "baseline": entry.baseline is not None,
+                     "config": None if entry.config is None else str(entry.config), **row})
+        write_results(out_dir / RESULTS_NAME, rows)
+    return PlanResults(rows, runs, windows)
+
+
+def write_results(path: Path, rows: list[dict]) -> Path:
+    """``results.json``: the list of rows, indented."""
+    path.write_text(json.dumps(rows, indent=1) + "\n")
+    return path
+
+
+def read_results(path: str | Path) -> list[dict]:
+    """The rows of a ``results.json``."""
+    path = Path(path)
+    try:
+        rows = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise KinpredError(f"cannot read results: {error}", path=path) from None
+    if not isinstance(rows, list):
+        raise KinpredError("results.json must hold a list of rows", path=path)
+    return rows
+
+
+
+def animated_window_index(windows, indices: torch.Tensor, seed: int, candidates: int = 256) -> int:
+    """A window worth watching: among ``candidates`` random ones of ``indices``, the one whose ground-truth
+    future moves most (the largest Zero-Vel error, pelvis-aligned)."""
+    from kinpred.evaluation.metrics import pose_errors_mm
+
+    chosen = indices[evaluation_indices(len(indices), candidates, seed)]
+    cg, cr = windows.get(chosen)
+    observed = windows.protocol.observed
+    motion = sum(pose_errors_mm(state.positions[:, observed:], state.positions[:, observed - 1:observed]
+                                .expand_as(state.positions[:, observed:])).mean(dim=1) for state in (cg, cr))
+    return int(chosen[int(motion.argmax())])
+
+
+def write_figures(results: PlanResults, plan: Plan, plots_dir: str | Path, progress: bool = True) -> dict[str, Path]:
+    """The report's pictures into ``plots_dir``: MPJPE against horizon (test split), the link-length
+    traces (the paper's Fig. 4) and a GIF of one test window predicted by ``plan.animate`` (default: the
+    first learned test entry). Returns caption -> file."""
+    from kinpred.evaluation.evaluate import predict_future
+    from kinpred.evaluation.plots import animate_window, plot_link_length_traces, plot_mpjpe_vs_horizon
+    from kinpred.evaluation.report import is_main_row
+
+    plots_dir = Path(plots_dir)
+    plots_dir.mkdir(parents=True, exist_ok=True)
+    test_rows = [row for row in results.rows if row["split"] == "test"]
+    main_rows = [row for row in test_rows if is_main_row(row)]
+    images = {}
+    if test_rows:
+        images["MPJPE against horizon, test split"] = plot_mpjpe_vs_horizon(
+            test_rows, plots_dir / "mpjpe_vs_horizon.png")
+    if main_rows:
+        images["Link-length variation over observed and predicted frames (cf. the paper's Fig. 4)"] = \
+            plot_link_length_traces(main_rows, plots_dir / "link_length_traces.png")
+    learned = [e for e in plan.entries if e.baseline is None and e.split == "test" and not e.delayed]
+    name = plan.animate or (learned[0].name if learned else None)
+    if name is not None and "test" in results.windows:
+        entry = next(e for e in plan.entries if e.name == name)
+        windows = results.windows[entry.split]
+        index = animated_window_index(windows, evaluation_indices(len(windows), plan.max_eval_windows, plan.seed),
+                                      plan.seed)
+        cg, cr = windows.get(torch.tensor([index]))
+        with torch.random.fork_rng(), torch.no_grad():
+            torch.manual_seed(plan.seed)
+            aggregate = "mean" if entry.aggregate == "best" else entry.aggregate
+            predicted = predict_future(results.runs[name], cg, cr, entry.samples, aggregate, entry.steps,
+                                       entry.delayed)
+        truth = {"CG": cg.positions[0].numpy(), "CR": cr.positions[0].numpy()}
+        prediction = {"CG": predicted[0].positions[0].cpu().numpy(), "CR": predicted[1].positions[0].cpu().numpy()}
+        take = windows.takes[int(windows.window_take[index])]
+        start = int(windows.window_start[index])
+        caption = f"{name} on one test window ({take.pair} {take.maneuver} {take.take}, frame {start} at " \
+                  f"{windows.protocol.fps:g} fps)"
+        images[caption] = \
+            animate_window(truth, prediction, windows.protocol.observed, windows.skeleton_parents,
+                           windows.protocol.fps, plots_dir / "window.gif", title=f"{name} (synthetic data)")
+    return images
+
+
+def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
+                   progress: bool = True) -> Path:
+    """Run ``plan`` (:func:`run_plan`), draw its figures and write ``<out>/report.md``; returns the report."""
+    import time
+
+    from kinpred.evaluation.report import write_report
+
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    results = run_plan(plan, data_dir, out_dir, device, progress)
+    images = write_figures(results, plan, out_dir / "plots", progress)
+    facts = [f"Plan `{plan.path or plan.name}` on data `{data_dir}`; "
+             f"evaluation windows: {', '.join(f'{s}: {len(w)}' for s, w in results.windows.items())}"
+             + (f" (a random {plan.max_eval_windows} of each evaluated)" if plan.max_eval_windows else ""),
+             f"Training and evaluation took {time.perf_counter() - started:.0f} s (runs reused where finished)."]
+    return write_report(out_dir / "report.md", results.rows, f"kinpred experiment: {plan.name}",
+                        description=plan.description, facts=facts,
+                        images={caption: str(path.relative_to(out_dir)) for caption, path in images.items()})

@@ -1,0 +1,221 @@
+"""The experiment report: ``report.md`` with the paper's tables, this run's figures beside them, and plots.
+
+Every figure of this run is labeled as measured on synthetic data, every figure of the paper as the
+paper's on the real HHI-Assist data: the two are not comparable in absolute terms.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from kinpred.evaluation import paper
+from kinpred.evaluation.metrics import HORIZONS_MS
+from kinpred.evaluation.plots import row_label
+
+ANGLE_REPRESENTATIONS = ("rotmat", "rot6d", "quat")
+# Link lengths at or below this are "kept" (float32 FK of a ~2 m pose rounds at about 1e-4 mm).
+KEPT_LINK_MM = 0.01
+_HORIZON_KEYS = tuple(f"{ms:g}" for ms in HORIZONS_MS) + ("avg",)
+_SHORT_KEYS = ("1000", "avg")
+
+
+@dataclass(frozen=True)
+class Finding:
+    """A measured statement of the report and whether it holds."""
+
+    statement: str
+    holds: bool
+
+
+def _number(value, digits: int = 1) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def _link(value) -> str:
+    """Link-length figures in mm: small values in scientific notation so that 'kept' is visible."""
+    if value is None:
+        return "–"
+    return f"{value:.1e}" if value < KEPT_LINK_MM * 10 else f"{value:.2f}"
+
+
+def _table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(line) + " |" for line in lines]
+    return "\n".join(out)
+
+
+def is_main_row(row: dict) -> bool:
+    """A plain test-split single-prediction row (Table III material)."""
+    return row["split"] == "test" and not row.get("delayed") and not row.get("oracle")
+
+
+def is_angle_row(row: dict) -> bool:
+    return not row.get("baseline") and row["representation"] in ANGLE_REPRESENTATIONS
+
+
+def findings(rows: Sequence[dict]) -> list[Finding]:
+    """The report's measured claims: angle models keep link lengths (mean |Δ| < 0.01 mm) where position
+    models do not, and each learned model beats Zero-Vel and Const-Vel on average MPJPE (per agent)."""
+    main = [row for row in rows if is_main_row(row)]
+    out = []
+    for row in main:
+        if row.get("baseline"):
+            continue
+        worst = max(row["link_length_mm"][agent]["mean_abs"] for agent in ("CG", "CR"))
+        figures = ", ".join(f"{agent} {_link(row['link_length_mm'][agent]['mean_abs'])} mm" for agent in ("CG", "CR"))
+        if is_angle_row(row):
+            out.append(Finding(f"{row['name']} ({row['representation']}) keeps link lengths: mean |Δ| {figures} "
+                               f"(< {KEPT_LINK_MM} mm)", worst < KEPT_LINK_MM))
+        else:
+            out.append(Finding(f"{row['name']} ({row['representation']}) does not keep link lengths: mean |Δ| "
+                               f"{figures} (≥ {KEPT_LINK_MM} mm)", worst >= KEPT_LINK_MM))
+    baselines = [row for row in main if row.get("baseline")]
+    for row in main:
+        if row.get("baseline") or not baselines:
+            continue
+        for agent in ("CG", "CR"):
+            best = min(baselines, key=lambda b: b["mpjpe_mm"][agent]["avg"])
+            ours, theirs = row["mpjpe_mm"][agent]["avg"], best["mpjpe_mm"][agent]["avg"]
+            out.append(Finding(f"{row['name']} beats every baseline on {agent} average MPJPE: {ours:.1f} mm vs "
+                               f"{theirs:.1f} mm ({best['name']}, the better baseline)", ours < theirs))
+    return out
+
+
+def _run_cells(row: dict, keys: Sequence[str]) -> list[str]:
+    return [_number(row["mpjpe_mm"][agent].get(key)) for agent in ("CG", "CR") for key in keys]
+
+
+def _paper_cells(figures: dict | None, keys: Sequence[str]) -> list[str] | None:
+    if figures is None:
+        return None
+    return [_number(figures[agent].get(key)) for agent in ("CG", "CR") for key in keys]
+
+
+def _mpjpe_table(pairs: Sequence[tuple[dict, dict | None]], keys: Sequence[str]) -> str:
+    """Rows of this run, each followed by the paper's figures for it where the paper has them."""
+    header = ["model", "source"] + [f"CG {k}" for k in keys] + [f"CR {k}" for k in keys]
+    lines = []
+    for row, figures in pairs:
+        lines.append([row_label(row), paper.RUN_LABEL] + _run_cells(row, keys))
+        cells = _paper_cells(figures, keys)
+        if cells is not None:
+            lines.append([row.get("paper") or row_label(row), paper.PAPER_LABEL] + cells)
+    return _table(header, lines)
+
+
+def _table_iii(rows: Sequence[dict]) -> str:
+    pairs = [(row, paper.TABLE_III.get(row.get("paper"))) for row in rows if is_main_row(row)]
+    return ("## Table III: MPJPE (mm) at 85, 330, 580, 750, 1000 ms and averaged over the future\n\n"
+            + _mpjpe_table(pairs, _HORIZON_KEYS))
+
+
+def _table_iv(rows: Sequence[dict]) -> str:
+    header = (["model", "representation", "source"] + [f"{a} {k}" for a in ("CG", "CR") for k in _SHORT_KEYS]
+              + [f"{a} {k}" for a in ("CG", "CR") for k in ("mean abs Δ", "std Δ")]
+              + [f"{a} vs calibrated" for a in ("CG", "CR")])
+    lines = []
+    for row in rows:
+        if not is_main_row(row) or row.get("baseline"):
+            continue
+        links = row["link_length_mm"]
+        lines.append([row_label(row), row["representation"], paper.RUN_LABEL] + _run_cells(row, _SHORT_KEYS)
+                     + [_link(links[a][k]) for a in ("CG", "CR") for k in ("mean_abs", "std")]
+                     + [f"{_link(links[a]['mean_abs_vs_calibrated'])} ± {_link(links[a]['std_vs_calibrated'])}"
+                        for a in ("CG", "CR")])
+        figures = paper.TABLE_IV.get(row.get("paper"))
+        if figures is not None:
+            link = figures["link_length"]
+            lines.append([row["paper"], "", paper.PAPER_LABEL] + _paper_cells(figures, _SHORT_KEYS)
+                         + [_number(link[k], 2) for _ in ("CG", "CR") for k in ("mean_abs", "std")] + ["–", "–"])
+    return ("## Table IV: positions vs joint angles, with link-length consistency\n\n"
+            "Link-length columns in mm: |length at a predicted frame − length at the last observed frame| "
+            "(the paper's definition), mean and std over windows, future frames and links; *vs calibrated*: "
+            "the same against the subject's calibrated lengths (mean ± std). The paper states one link-length "
+            "figure for both agents.\n\n" + _table(header, lines))
+
+
+def _compared_section(title: str, intro: str, selected: Sequence[dict], rows: Sequence[dict],
+                      paper_figures: dict) -> str:
+    by_name = {row["name"]: row for row in rows}
+    pairs = []
+    for row in selected:
+        reference = by_name.get(row.get("compare"))
+        if reference is not None:
+            pairs.append((reference, paper.TABLE_III.get(reference.get("paper"))))
+        pairs.append((row, paper_figures.get(row.get("paper"))))
+    return f"## {title}\n\n{intro}\n\n" + _mpjpe_table(pairs, _SHORT_KEYS)
+
+
+def _settings_table(rows: Sequence[dict]) -> str:
+    header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "steps",
+              "delayed"]
+    lines = [[row["name"], row["model"], row["representation"], row["split"], str(row["windows"]),
+              str(row["samples"]), row["aggregate"] + (" (oracle)" if row.get("oracle") else ""),
+              "default" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
+             for row in rows]
+    return "## Settings of each row\n\n" + _table(header, lines)
+
+
+def render_report(rows: Sequence[dict], title: str, description: str = "", images: dict[str, str] | None = None,
+                  facts: Sequence[str] = (), extra_sections: Sequence[str] = ()) -> str:
+    """The report's markdown. images: caption -> path relative to the report; facts: bullet lines about
+    the run (data, time taken); extra_sections: markdown appended at the end (e.g. the demo's export)."""
+    parts = [f"# {title}", description,
+             "**Data.** Every figure labeled *this run, synthetic data* was measured on motion generated by "
+             "`kinpred synth` (a stand-in for HHI-Assist, which cannot be downloaded here). Figures labeled "
+             "*paper, real HHI-Assist* are the paper's (Saadatnejad et al., RA-L 2025) on the real dataset; "
+             "the two are not comparable in absolute terms. MPJPE is pelvis-aligned, averaged over the 20 "
+             "non-pelvis joints, in mm."]
+    if facts:
+        parts.append("\n".join(f"- {fact}" for fact in facts))
+    measured = findings(rows)
+    if measured:
+        parts.append("## Findings (measured)\n\n" + "\n".join(
+            f"- {'yes' if f.holds else '**NO**'}: {f.statement}" for f in measured))
+    parts.append(_table_iii(rows))
+    if any(is_main_row(row) and not row.get("baseline") for row in rows):
+        parts.append(_table_iv(rows))
+    delayed = [row for row in rows if row.get("delayed")]
+    if delayed:
+        parts.append(_compared_section(
+            "Delayed coupling", "The partner is observed 0.5 s longer than the agent whose future is "
+            "predicted (the paper's delayed-coupling experiment); beside it, the entry it is compared with.",
+            delayed, rows, paper.DELAYED))
+    generalization = [row for row in rows if row["split"] == "generalization"]
+    if generalization:
+        parts.append(_compared_section(
+            "Generalization: task 3 (lay-to-stand from the floor)", "Models trained on tasks 1–2, tested on "
+            "task 3, which they never saw; beside it, the same model on the test split.",
+            generalization, rows, paper.GENERALIZATION))
+    oracle = [row for row in rows if row.get("oracle")]
+    if oracle:
+        parts.append("## Best of N (oracle)\n\nThe sample closest to the ground truth, chosen per window and "
+                     "agent with hindsight: a figure for comparison with papers that report it, not one a robot "
+                     "can reach.\n\n" + _mpjpe_table([(row, None) for row in oracle], _HORIZON_KEYS))
+    if images:
+        parts.append("## Plots (this run, synthetic data)\n\n" + "\n\n".join(
+            f"**{caption}**\n\n![{caption}]({path})" for caption, path in images.items()))
+    parts.append(_settings_table(rows))
+    parts.extend(extra_sections)
+    return "\n\n".join(part for part in parts if part) + "\n"
+
+
+def write_report(path: str | Path, rows: Sequence[dict], title: str, **kwargs) -> Path:
+    """Write :func:`render_report` to ``path``."""
+    path = Path(path)
+    path.write_text(render_report(rows, title, **kwargs))
+    return path
+
+
+def format_row(row: dict) -> str:
+    """A few lines of text summarizing one evaluation row (for the terminal)."""
+    lines = [f"{row_label(row)} [{row['representation']}] on {row['split']} ({row['windows']} windows, "
+             f"{row['samples']} sample(s), {row['aggregate']}{' = oracle' if row.get('oracle') else ''})"]
+    lines.append("       " + " ".join(f"{k:>7}" for k in _HORIZON_KEYS) + "   link |Δ| mm (vs last obs / calibrated)")
+    for agent in ("CG", "CR"):
+        links = row["link_length_mm"][agent]
+        lines.append(f"  {agent} mm " + " ".join(f"{row['mpjpe_mm'][agent][k]:7.1f}" for k in _HORIZON_KEYS)
+                     + f"   {_link(links['mean_abs'])} / {_link(links['mean_abs_vs_calibrated'])}")
+    return "\n".join(lines)
