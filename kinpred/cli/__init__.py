@@ -16,6 +16,7 @@ from kinpred.errors import KinpredError
 # Command modules under kinpred.cli, in the order ``kinpred --help`` lists them.
 COMMAND_MODULES = (
     "inspect",
+    "index",
     "urdf",
     "export",
     "bench",

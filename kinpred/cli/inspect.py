@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kinpred.errors import KinpredError
+from kinpred.data.inspect import format_dataset_report, inspect_dataset
 from kinpred.skeleton.bvh import UNITS, read_bvh
 from kinpred.skeleton.skeleton import Motion
 
@@ -57,18 +57,10 @@ def _format_motion(summary: dict) -> str:
     return "\n".join(rows)
 
 
-def _inspect_directory(path: Path) -> dict:
-    try:
-        from kinpred.data import inspect_dataset
-    except ImportError:
-        raise KinpredError("dataset inspection not available", path) from None
-    return inspect_dataset(path)
-
-
 def run(args) -> int:
     if args.path.is_dir():
-        summary = _inspect_directory(args.path)
-        text = "\n".join(f"{key}: {value}" for key, value in summary.items())
+        summary = inspect_dataset(args.path)
+        text = format_dataset_report(summary)
     else:
         summary = {"file": str(args.path), "unit": args.unit, **motion_summary(read_bvh(args.path, args.unit))}
         text = f"{args.path} (file unit {args.unit}): {_format_motion(summary)}"

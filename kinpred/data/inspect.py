@@ -1,0 +1,82 @@
+"""What a dataset folder holds: takes, pairs, tasks and maneuvers, durations, windows per split."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict
+from pathlib import Path
+
+from kinpred.data.index import index_dataset
+from kinpred.data.manifest import TASKS, Take
+from kinpred.data.protocol import Protocol, official_window_count
+from kinpred.data.splits import SPLIT_NAMES, split_takes, unassigned_takes
+
+
+def _durations(takes: list[Take]) -> dict[str, float]:
+    """Mean, min and max of the takes' durations in seconds (first to last frame)."""
+    seconds = [(take.frames - 1) / take.fps for take in takes]
+    return {"mean": sum(seconds) / len(seconds), "min": min(seconds), "max": max(seconds)}
+
+
+def inspect_dataset(root: str | Path, protocol: Protocol = Protocol()) -> dict:
+    """Summary of the dataset at ``root`` as a JSON-ready dict.
+
+    It indexes ``root`` as ``kinpred index --skip-bad`` would (the manifest if present, else the file names;
+    reads only BVH headers) and lists what was skipped. Windows per split follow ``protocol``, with the
+    official code's count for comparison (kinpred.data.protocol.official_window_count).
+    """
+    result = index_dataset(root, skip_bad=True)
+    takes = result.takes
+    tasks = {}
+    for task, (name, maneuvers) in TASKS.items():
+        of_task = [take for take in takes if take.task == task]
+        if of_task:
+            counts = Counter(take.maneuver for take in of_task)
+            tasks[str(task)] = {"name": name, "takes": len(of_task),
+                                "pairs": len({take.pair for take in of_task}),
+                                "maneuvers": {m: counts[m] for m in maneuvers if counts[m]},
+                                "duration_s": _durations(of_task)}
+    splits = {}
+    for split in SPLIT_NAMES:
+        chosen = split_takes(takes, split)
+        lengths = [protocol.frames_at_fps(take.frames) for take in chosen]
+        splits[split] = {"takes": len(chosen), "pairs": sorted({take.pair for take in chosen}),
+                         "windows": sum(len(protocol.window_starts(n)) for n in lengths),
+                         "windows_official_formula": (sum(official_window_count(n) for n in lengths)
+                                                      if protocol == Protocol() else None),
+                         "takes_shorter_than_a_window": sum(n < protocol.window for n in lengths)}
+    unassigned = unassigned_takes(takes)
+    return {"root": str(root), "source": "manifest.csv" if result.from_manifest else "file names",
+            "takes": len(takes), "pairs": dict(sorted(Counter(take.pair for take in takes).items())),
+            "tasks": tasks, "protocol": asdict(protocol), "splits": splits,
+            "unassigned": {"takes": len(unassigned), "pairs": sorted({take.pair for take in unassigned})},
+            "skipped": [{"take": name, "reason": reason} for name, reason in result.skipped],
+            "warnings": result.warnings}
+
+
+def format_dataset_report(info: dict) -> str:
+    """The dict of :func:`inspect_dataset` as text for a terminal."""
+    lines = [f"dataset {info['root']} (from {info['source']}): {info['takes']} takes, {len(info['pairs'])} pairs"]
+    lines.append("pairs: " + ", ".join(f"{pair} ({count})" for pair, count in info["pairs"].items()))
+    for task, entry in info["tasks"].items():
+        duration = entry["duration_s"]
+        maneuvers = ", ".join(f"{m} {n}" for m, n in entry["maneuvers"].items())
+        lines.append(f"task {task} {entry['name']}: {entry['takes']} takes, {entry['pairs']} pairs ({maneuvers}); "
+                     f"duration mean {duration['mean']:.1f} s, min {duration['min']:.1f} s, "
+                     f"max {duration['max']:.1f} s")
+    protocol = info["protocol"]
+    lines.append(f"windows at {protocol['fps']:g} fps, {protocol['observed']} + {protocol['future']} frames, "
+                 f"stride {protocol['stride']}:")
+    for split, entry in info["splits"].items():
+        official = entry["windows_official_formula"]
+        extra = "" if official is None else f" (official code's formula: {official})"
+        short = entry["takes_shorter_than_a_window"]
+        extra += f", {short} takes shorter than one window" if short else ""
+        lines.append(f"  {split:<20} {entry['takes']:>5} takes {len(entry['pairs']):>3} pairs "
+                     f"{entry['windows']:>8} windows{extra}")
+    if info["unassigned"]["takes"]:
+        lines.append(f"in no split: {info['unassigned']['takes']} takes of pairs "
+                     + ", ".join(info["unassigned"]["pairs"]))
+    lines += [f"skipped {entry['take']}: {entry['reason']}" for entry in info["skipped"]]
+    lines += [f"warning: {warning}" for warning in info["warnings"]]
+    return "\n".join(lines)
