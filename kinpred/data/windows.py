@@ -104,6 +104,9 @@ class WindowSet:
     def __len__(self) -> int:
         return int(self.window_start.shape[0])
 
+    def __repr__(self) -> str:
+        return f"WindowSet({len(self)} windows of {len(self.takes)} takes, {self.protocol})"
+
     def get(self, indices: torch.Tensor) -> tuple[AgentState, AgentState]:
         """Windows ``indices`` (B,) -> (cg, cr), each positions (B, T, J, 3), root_translation (B, T, 3),
         local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame."""
