@@ -1,0 +1,100 @@
+"""``kinpred bench representations``: cost of each representation on pair windows (features, encode/decode time).
+
+Encode = world states -> canonical frame -> pair features (PairCodec.encode); decode = pair features ->
+SO(3) projection -> FK -> world states (PairCodec.decode). Random HHI poses and offsets, float32, so the
+figures are speed and size only (synthetic), never accuracy on HHI-Assist.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.representations import REPRESENTATIONS, PairCodec, get_representation
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.fk_bench import _best_seconds
+from kinpred.skeleton.hhi import HHI_PARENTS
+from kinpred.skeleton.rotations import rotvec_to_rotmat
+from kinpred.skeleton.skeleton import AgentState
+
+
+@dataclass
+class RepresentationBenchResult:
+    name: str
+    projection: str
+    dim: int
+    features_per_window: int
+    windows: int
+    device: str
+    encode_windows_per_s: float
+    decode_windows_per_s: float
+    max_round_trip_err_m: float
+
+
+def random_pair(windows: int, frames: int, generator: torch.Generator, device: torch.device):
+    """(CG, CR) random HHI states (windows, frames, ...), float32, offsets ~ 15 cm, positions by FK."""
+    fk = ForwardKinematics(HHI_PARENTS)
+    agents = []
+    for _ in range(2):
+        rotations = rotvec_to_rotmat(torch.randn(windows, frames, 21, 3, generator=generator))
+        offsets = torch.randn(windows, 21, 3, generator=generator) * 0.15
+        root = torch.randn(windows, frames, 3, generator=generator)
+        positions = fk.positions(rotations, offsets[:, None], root)
+        agents.append(AgentState(positions, root, rotations, offsets).to(device))
+    return agents
+
+
+def bench_representations(windows: int = 256, frames: int = 48, observed: int = 24, device: str = "cpu",
+                          repeats: int = 3, seed: int = 0) -> list[RepresentationBenchResult]:
+    """Time PairCodec encode and decode of ``windows`` pair windows for every representation and projection."""
+    dev = torch.device(device)
+    cg, cr = random_pair(windows, frames, torch.Generator().manual_seed(seed), dev)
+    results = []
+    for name in REPRESENTATIONS:
+        for projection in (("svd", "gram_schmidt") if name in ("rotmat", "rot6d") else ("svd",)):
+            codec = PairCodec(get_representation(name, projection=projection), observed)
+            with torch.no_grad():
+                features, transform = codec.encode(cg, cr)
+                encode_s = _best_seconds(lambda: codec.encode(cg, cr), repeats, dev)
+                decode_s = _best_seconds(lambda: codec.decode(features, cg.offsets, cr.offsets, transform), repeats, dev)
+                decoded = codec.decode(features, cg.offsets, cr.offsets, transform)
+            error = max((d.positions - s.positions).norm(dim=-1).max().item() for d, s in zip(decoded, (cg, cr)))
+            results.append(RepresentationBenchResult(
+                name, projection if codec.representation.is_angle else "-", codec.representation.dim,
+                frames * 2 * codec.representation.dim, windows, str(dev), windows / encode_s, windows / decode_s,
+                error))
+    return results
+
+
+def register_bench(bench_subparsers) -> None:
+    parser = bench_subparsers.add_parser("representations",
+                                         help="features per window and encode/decode windows/s per representation")
+    parser.add_argument("--windows", type=int, default=256, help="pair windows per call (default 256, one batch)")
+    parser.add_argument("--frames", type=int, default=48, help="frames per window (default 48 = 24 + 24)")
+    parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed calls (best is kept)")
+    parser.add_argument("--json", action="store_true", help="print JSON lines")
+    parser.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    if args.windows < 1 or args.frames < 2 or args.repeats < 1:
+        raise KinpredError("--windows and --repeats must be positive and --frames at least 2")
+    try:
+        device = torch.device(args.device)
+    except RuntimeError:
+        raise KinpredError(f"unknown device {args.device!r}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    results = bench_representations(args.windows, args.frames, args.frames // 2, args.device, args.repeats)
+    for r in results:
+        if args.json:
+            print(json.dumps(asdict(r)))
+        else:
+            print(f"{r.name:8s} {r.projection:12s} dim {r.dim:3d}, {r.features_per_window:5d} features/window; "
+                  f"encode {r.encode_windows_per_s:8,.0f} windows/s, decode {r.decode_windows_per_s:8,.0f} windows/s "
+                  f"({r.windows} windows, {r.device}); round trip {r.max_round_trip_err_m:.1e} m")
+    return 0
