@@ -20,13 +20,8 @@ SYNTHETIC_NOTE = "this run, synthetic data"
 
 
 def row_label(row: dict) -> str:
-    """A row's legend label: its name, marked when delayed or an oracle."""
-    label = row.get("name") or row["model"]
-    if row.get("delayed"):
-        label += " (delayed)"
-    if row.get("oracle"):
-        label += f" (best of {row['samples']}, oracle)"
-    return label
+    """A row's legend label: the plan entry's name (the model's name for a bare evaluate row)."""
+    return row.get("name") or row["model"]
 
 
 def _save(figure: Figure, path: str | Path, dpi: int = 100) -> Path:

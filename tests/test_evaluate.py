@@ -1,0 +1,105 @@
+"""evaluate() and `kinpred evaluate` on a small written dataset: the baselines' figures against a direct
+numpy computation on the same windows (numpy here, independent of kinpred.evaluation)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from data_builders import write_take
+from kinpred.cli import main
+from kinpred.data import load_windows, write_manifest
+from kinpred.data.index import index_dataset
+from kinpred.evaluation.evaluate import evaluate
+from kinpred.skeleton import HHI_PARENTS
+from kinpred.training import baseline_run
+
+HORIZON_FRAMES = {"85": 2, "330": 8, "580": 14, "750": 18, "1000": 24}
+SCHEMA_KEYS = {"model", "representation", "split", "samples", "aggregate", "steps", "windows", "mpjpe_mm",
+               "link_length_mm"}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Two test-pair takes (GR-JW, task 1) of 300 frames at 120 Hz: 61 frames at 24 fps, 5 windows each."""
+    root = tmp_path_factory.mktemp("data")
+    rng = np.random.default_rng(7)
+    for take in (1, 2):
+        write_take(root, "GR-JW", "GR", "JW", "ChairSideAssist", take, rng, frames=300)
+    write_manifest(root / "manifest.csv", index_dataset(root).takes)
+    return root
+
+
+def numpy_mpjpe_per_frame(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(F,) mm: pred, truth (N, F, J, 3) m; pelvis-aligned, mean over the 20 non-pelvis joints and windows."""
+    aligned = (pred - pred[:, :, :1]) - (truth - truth[:, :, :1])
+    return np.linalg.norm(aligned, axis=-1)[:, :, 1:].mean(axis=(0, 2)) * 1000.0
+
+
+def numpy_link_lengths(positions: np.ndarray) -> np.ndarray:
+    return np.stack([np.linalg.norm(positions[..., j, :] - positions[..., HHI_PARENTS[j], :], axis=-1)
+                     for j in range(1, len(HHI_PARENTS))], axis=-1)
+
+
+def _check_against_numpy(row: dict, pred: dict, truth: dict, offsets: dict) -> None:
+    for agent in ("CG", "CR"):
+        per_frame = numpy_mpjpe_per_frame(pred[agent], truth[agent][:, 24:])
+        np.testing.assert_allclose(row["mpjpe_per_frame_mm"][agent], per_frame, rtol=1e-4, atol=1e-3)
+        for key, frame in HORIZON_FRAMES.items():
+            assert row["mpjpe_mm"][agent][key] == pytest.approx(per_frame[frame - 1], rel=1e-4, abs=1e-3)
+        assert row["mpjpe_mm"][agent]["avg"] == pytest.approx(per_frame.mean(), rel=1e-4, abs=1e-3)
+        lengths = numpy_link_lengths(pred[agent])
+        vs_last = np.abs(lengths - numpy_link_lengths(truth[agent][:, 23])[:, None]) * 1000.0
+        vs_calibrated = np.abs(lengths - np.linalg.norm(offsets[agent][:, None, 1:], axis=-1)) * 1000.0
+        links = row["link_length_mm"][agent]
+        assert links["mean_abs"] == pytest.approx(vs_last.mean(), abs=1e-3)
+        assert links["std"] == pytest.approx(vs_last.std(), abs=1e-3)
+        assert links["mean_abs_vs_calibrated"] == pytest.approx(vs_calibrated.mean(), abs=1e-3)
+        assert links["std_vs_calibrated"] == pytest.approx(vs_calibrated.std(), abs=1e-3)
+
+
+def _window_arrays(windows):
+    import torch
+
+    cg, cr = windows.get(torch.arange(len(windows)))
+    truth = {"CG": cg.positions.double().numpy(), "CR": cr.positions.double().numpy()}
+    offsets = {"CG": cg.offsets.double().numpy(), "CR": cr.offsets.double().numpy()}
+    return truth, offsets
+
+
+def test_zero_vel_figures_equal_a_direct_numpy_computation(dataset):
+    windows = load_windows(dataset, "test", progress=False)
+    assert len(windows) == 10
+    row = evaluate(baseline_run("zero_vel"), windows, split="test", batch_size=4, progress=False)
+    assert SCHEMA_KEYS <= set(row)
+    assert set(row["mpjpe_mm"]["CG"]) == {"85", "330", "580", "750", "1000", "avg"}
+    assert set(row["link_length_mm"]["CR"]) == {"mean_abs", "std", "mean_abs_vs_calibrated", "std_vs_calibrated"}
+    assert (row["model"], row["split"], row["windows"], row["aggregate"]) == ("zero_vel", "test", 10, "mean")
+    truth, offsets = _window_arrays(windows)
+    pred = {agent: np.repeat(positions[:, 23:24], 24, axis=1) for agent, positions in truth.items()}
+    _check_against_numpy(row, pred, truth, offsets)
+    assert row["mpjpe_mm"]["CG"]["1000"] > row["mpjpe_mm"]["CG"]["85"] > 0
+
+
+def test_const_vel_figures_equal_a_direct_numpy_computation(dataset):
+    windows = load_windows(dataset, "test", progress=False)
+    row = evaluate(baseline_run("const_vel"), windows, split="test", progress=False)
+    truth, offsets = _window_arrays(windows)
+    steps = np.arange(1, 25)[None, :, None, None]
+    pred = {agent: p[:, 23:24] + steps * (p[:, 23:24] - p[:, 22:23]) for agent, p in truth.items()}
+    _check_against_numpy(row, pred, truth, offsets)
+    # Extrapolated positions stretch the links, unlike Zero-Vel's repeated last pose.
+    assert row["link_length_mm"]["CG"]["mean_abs"] > 0.1
+
+
+def test_cli_writes_the_json_row_and_rejects_bad_input(dataset, tmp_path, capsys):
+    out = tmp_path / "zero.json"
+    assert main(["evaluate", "--baseline", "zero_vel", "--data", str(dataset), "--out", str(out),
+                 "--max-windows", "6"]) == 0
+    row = json.loads(out.read_text())
+    assert SCHEMA_KEYS <= set(row) and row["windows"] == 6 and row["split"] == "test"
+    assert main(["evaluate", "--baseline", "zero_vel", "--data", str(tmp_path), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "manifest" in error[0]
