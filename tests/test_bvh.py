@@ -63,6 +63,25 @@ def test_hand_written_file_matches_scipy(tmp_path):
     assert motion.fps == 120.0  # 1 / 0.0083333, as printed to 7 decimals
 
 
+def test_root_with_only_rotation_channels_stays_at_its_offset(tmp_path):
+    head = MIXED_ROOT.split("Frame Time: 0.0083333\n")[0].replace(
+        "CHANNELS 6 Zrotation Xposition Yrotation Yposition Xrotation Zposition",
+        "CHANNELS 3 Xrotation Yrotation Zrotation")
+    motion = read_bvh(write_text(tmp_path, head + "Frame Time: 0.0083333\n10 20 30 40 50 60\n0 0 0 0 0 0\n"))
+    np.testing.assert_array_equal(motion.root_translation, np.zeros((2, 3)))
+    assert motion.skeleton.channel_orders == ("XYZ", "YZX")
+    np.testing.assert_allclose(motion.local_rotations[0, 0],
+                               Rotation.from_euler("XYZ", [10, 20, 30], degrees=True).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(motion.local_rotations[1], np.tile(np.eye(3), (2, 1, 1)), atol=1e-15)
+
+
+def test_empty_motion_round_trips(tmp_path):
+    motion = read_bvh(write_text(tmp_path, MIXED_ROOT.split("Frames:")[0] + "Frames: 0\nFrame Time: 0.04\n"))
+    assert (motion.num_frames, motion.local_rotations.shape, motion.fps) == (0, (0, 2, 3, 3), 25.0)
+    write_bvh(tmp_path / "empty.bvh", motion)
+    assert_same_motion(read_bvh(tmp_path / "empty.bvh"), motion)
+
+
 def test_fps_is_one_over_frame_time_and_only_snapped_when_printed_rounded(tmp_path):
     ntsc = write_text(tmp_path, MIXED_ROOT.replace("0.0083333", "0.0417083"))
     assert read_bvh_header(ntsc)[2] == pytest.approx(1 / 0.0417083, rel=1e-12)  # 23.976 fps stays
