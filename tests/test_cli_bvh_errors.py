@@ -58,6 +58,7 @@ CASES = {
     "unknown_channel": (replace_line(9, "\t\tCHANNELS 3 Zrotation Xrotation Wrotation"), 9, "unknown channel name"),
     "repeated_axis": (replace_line(9, "\t\tCHANNELS 3 Zrotation Xrotation Xrotation"), 9, "one X, Y and Z"),
     "two_end_sites": ("\n".join(LINES[:13] + LINES[9:13] + LINES[13:]) + "\n", 14, "more than one End Site"),
+    "joint_before_channels": ("\n".join(LINES[:4] + LINES[5:]) + "\n", 5, "JOINT must follow"),
     "not_bvh": ("hello\n" + VALID, 1, "not a BVH file"),
     "bad_frame_time": (replace_line(18, "Frame Time: 0"), 18, "Frame Time"),
 }

@@ -89,6 +89,30 @@ def _channel_kind_axis(token: str, path: Path, line: int) -> tuple[str, str]:
     raise KinpredError(f"unknown channel name {token!r} (expected e.g. Xposition or Zrotation)", path, line)
 
 
+def _parse_channels(tokens: list[str], joint_name: str, is_root: bool, first_column: int, path: Path,
+                    line: int) -> tuple[list[int], str, np.ndarray | None]:
+    """A ``CHANNELS n name...`` line -> (rotation columns in file order, their axes as an Euler order such
+    as "ZXY", the X, Y, Z position columns or None). ``first_column``: the row column of the first channel."""
+    try:
+        declared = int(tokens[1])
+    except (IndexError, ValueError):
+        raise KinpredError("CHANNELS needs a channel count", path, line) from None
+    if declared != len(tokens) - 2:
+        raise KinpredError(f"CHANNELS {declared} lists {len(tokens) - 2} channel names", path, line)
+    kinds_axes = [_channel_kind_axis(token, path, line) for token in tokens[2:]]
+    rotation = [(first_column + i, axis) for i, (kind, axis) in enumerate(kinds_axes) if kind == "rotation"]
+    position = {axis: first_column + i for i, (kind, axis) in enumerate(kinds_axes) if kind == "position"}
+    if position and not is_root:
+        raise KinpredError(f"joint {joint_name!r} has position channels; kinpred reads translation "
+                           "on the root only", path, line)
+    if sorted(axis for _, axis in rotation) != list(_AXES) or len(position) not in (0, 3) \
+            or len(position) + 3 != declared:
+        raise KinpredError(f"joint {joint_name!r} needs one X, Y and Z rotation channel"
+                           + (" (and optionally X, Y, Z position)" if is_root else ""), path, line)
+    position_columns = np.array([position[axis] for axis in _AXES]) if position else None
+    return [column for column, _ in rotation], "".join(axis for _, axis in rotation), position_columns
+
+
 def _strip_prefix(name: str) -> str:
     """``"Skeleton1:Hips"`` -> ``"Hips"``: exporters (Motive, Mixamo) prefix names with the actor's."""
     return name.rsplit(":", 1)[-1]
@@ -130,15 +154,18 @@ def _parse_header(lines: Iterator[tuple[int, str]], path: Path, scale: float) ->
                 raise KinpredError(f"{keyword} without a name", path, line_number)
             if keyword == "ROOT" and names:
                 raise KinpredError("a second ROOT: kinpred reads one skeleton per file", path, line_number)
-            if keyword == "JOINT" and (not stack or stack[-1].joint is None):
-                raise KinpredError("JOINT outside a ROOT or JOINT block", path, line_number)
+            # Children after their parent's OFFSET and CHANNELS keep joint order = column order.
+            if keyword == "JOINT" and (not stack or not stack[-1].has_channels):
+                raise KinpredError("JOINT must follow the OFFSET and CHANNELS of a ROOT or JOINT",
+                                   path, line_number)
             parents.append(stack[-1].joint if stack else -1)
             names.append(_strip_prefix(" ".join(tokens[1:])))
             pending = _Node(len(names) - 1, line_number)
         elif keyword == "End":
             parent = current("End Site")
-            if parent.joint is None:
-                raise KinpredError("End Site inside an End Site", path, line_number)
+            if not parent.has_channels:
+                raise KinpredError("End Site must follow the OFFSET and CHANNELS of a ROOT or JOINT",
+                                   path, line_number)
             if parent.joint in end_sites:
                 raise KinpredError(f"joint {names[parent.joint]!r} has more than one End Site", path, line_number)
             pending = _Node(None, line_number)
@@ -168,29 +195,12 @@ def _parse_header(lines: Iterator[tuple[int, str]], path: Path, scale: float) ->
             node = current("CHANNELS")
             if node.joint is None or node.has_channels or node.offset is None:
                 raise KinpredError("CHANNELS must follow the OFFSET of a ROOT or JOINT, once", path, line_number)
-            try:
-                declared = int(tokens[1])
-            except (IndexError, ValueError):
-                raise KinpredError("CHANNELS needs a channel count", path, line_number) from None
-            if declared != len(tokens) - 2:
-                raise KinpredError(f"CHANNELS {declared} lists {len(tokens) - 2} channel names", path, line_number)
-            kinds_axes = [_channel_kind_axis(token, path, line_number) for token in tokens[2:]]
-            rotation = [(num_channels + i, axis) for i, (kind, axis) in enumerate(kinds_axes) if kind == "rotation"]
-            position = {axis: num_channels + i for i, (kind, axis) in enumerate(kinds_axes) if kind == "position"}
-            name = names[node.joint]
-            if position and node.joint != 0:
-                raise KinpredError(f"joint {name!r} has position channels; kinpred reads translation "
-                                   "on the root only", path, line_number)
-            if sorted(axis for _, axis in rotation) != list(_AXES) or len(position) not in (0, 3) \
-                    or len(position) + 3 != declared:
-                raise KinpredError(f"joint {name!r} needs one X, Y and Z rotation channel"
-                                   + (" (and optionally X, Y, Z position)" if node.joint == 0 else ""),
-                                   path, line_number)
-            rotation_columns.append([column for column, _ in rotation])
-            orders.append("".join(axis for _, axis in rotation))
-            if position:
-                position_columns = np.array([position[axis] for axis in _AXES])
-            num_channels += declared
+            columns, order, position = _parse_channels(tokens, names[node.joint], node.joint == 0, num_channels,
+                                                       path, line_number)
+            rotation_columns.append(columns)
+            orders.append(order)
+            position_columns = position if node.joint == 0 else position_columns
+            num_channels += len(tokens) - 2
             node.has_channels = True
         elif keyword == "MOTION":
             if not names:
@@ -203,7 +213,18 @@ def _parse_header(lines: Iterator[tuple[int, str]], path: Path, scale: float) ->
     else:
         raise KinpredError("truncated file: no MOTION section", path, line_number or None)
 
-    frames, frames_line = _motion_value(lines, "Frames", path, line_number)
+    frames, frames_line, fps = _parse_timing(lines, path, line_number)
+    try:
+        skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets), tuple(orders), end_sites)
+    except KinpredError as error:
+        raise KinpredError(error.message, path) from None
+    return _Header(skeleton, frames, frames_line, fps, num_channels,
+                   np.array(rotation_columns), position_columns)
+
+
+def _parse_timing(lines: Iterator[tuple[int, str]], path: Path, motion_line: int) -> tuple[int, int, float]:
+    """The ``Frames:`` and ``Frame Time:`` lines after MOTION -> (frames, the Frames: line number, fps)."""
+    frames, frames_line = _motion_value(lines, "Frames", path, motion_line)
     frame_time, frame_time_line = _motion_value(lines, "Frame Time", path, frames_line)
     if not frames.isdigit():
         raise KinpredError(f"Frames must be a non-negative integer, got {frames!r}", path, frames_line)
@@ -213,12 +234,7 @@ def _parse_header(lines: Iterator[tuple[int, str]], path: Path, scale: float) ->
         seconds = float("nan")
     if not (np.isfinite(seconds) and seconds > 0):
         raise KinpredError(f"Frame Time must be a positive number, got {frame_time!r}", path, frame_time_line)
-    try:
-        skeleton = Skeleton(tuple(names), tuple(parents), np.array(offsets), tuple(orders), end_sites)
-    except KinpredError as error:
-        raise KinpredError(error.message, path) from None
-    return _Header(skeleton, int(frames), frames_line, _fps_from_frame_time(seconds), num_channels,
-                   np.array(rotation_columns), position_columns)
+    return int(frames), frames_line, _fps_from_frame_time(seconds)
 
 
 def _motion_value(lines: Iterator[tuple[int, str]], label: str, path: Path, after: int) -> tuple[str, int]:
