@@ -93,7 +93,9 @@ def write_urdf(path: str | Path, skeleton: Skeleton, name: str) -> Path:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        skeleton_to_urdf(skeleton, name).write_xml_file(str(path))
+        # A declaration without encoding: loaders that take the file's text as str (pytorch-kinematics via
+        # lxml) refuse one that names an encoding.
+        path.write_text('<?xml version="1.0"?>\n' + urdf_xml(skeleton, name), encoding="utf-8")
     except OSError as error:
         raise KinpredError(f"cannot write URDF: {error.strerror}", path=path) from None
     return path
