@@ -1,0 +1,204 @@
+"""Presets of the synthetic dataset and writing it in the HHI-Assist layout.
+
+Layout: ``<out>/<CG>-<CR>/<CG>(CG)_<CR>(CR)_<Token>_Take <n> [<date>]_<owner>_50.bvh``, two files per take
+(the owner's initials before ``_50`` say whose motion the file holds), plus ``<out>/manifest.csv``.
+
+Which pairs perform which maneuver (Table I has 11-13 pairs per maneuver of tasks 1-2): the validation
+and test pairs perform all six, and maneuver m is performed by (pairs of Table I - 4) train pairs taken as
+a cyclic block of the train list starting at 3 m. Tasks 3 and 4 have their own pair each (invented
+initials). Every take's random draws come from a generator seeded by (seed, pair, maneuver, take number),
+and every subject's body from (seed, initials), so a take is the same whichever preset contains it.
+"""
+
+from __future__ import annotations
+
+import datetime
+import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from kinpred.data.manifest import Take, write_manifest
+from kinpred.data.splits import OFFICIAL_SPLITS
+from kinpred.errors import KinpredError
+from kinpred.skeleton.bvh import write_bvh
+from kinpred.skeleton.hhi import HHI_FPS
+from kinpred.skeleton.skeleton import Motion
+
+from kinpred.data.synth import tasks
+from kinpred.data.synth.anthropometry import Subject, sample_subject
+from kinpred.data.synth.noise import with_mocap_noise
+from kinpred.data.synth.poses import moved
+
+PRESETS = ("tiny", "demo", "full")
+GENERALIZATION_PAIR = "LT-NS"   # task 3 (lay-to-stand), invented initials
+PRETRAIN_PAIR = "VK-DW"         # task 4 (unconstrained), invented initials
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """One row of Table I: file-name token, task, manifest maneuver name, grip style, pairs, takes."""
+
+    token: str
+    task: int
+    name: str
+    style: str
+    pairs: int
+    takes: int
+
+
+MANEUVERS: tuple[Maneuver, ...] = (
+    Maneuver("ChairSideAssist", 1, "side_assist", "side", 11, 173),
+    Maneuver("ChairLever", 1, "lever", "lever", 11, 160),
+    Maneuver("ChairHug", 1, "front_assist", "hug", 11, 167),
+    Maneuver("BedFullAssist", 2, "full_assist", "full", 12, 131),
+    Maneuver("BedSideAssist", 2, "side_assist", "side", 12, 129),
+    Maneuver("BedHug", 2, "front_assist", "hug", 13, 129),
+    Maneuver("FloorFullAssist", 3, "full_assist", "axilla", 1, 10),
+    Maneuver("Unconstrained", 4, "unconstrained", "none", 1, 9),
+)
+MANEUVER_BY_TOKEN = {m.token: m for m in MANEUVERS}
+
+
+@dataclass(frozen=True)
+class TakeSpec:
+    """One take to generate: pair ``CG-CR``, maneuver and take number (1-based within pair and maneuver)."""
+
+    pair: str
+    maneuver: Maneuver
+    number: int
+
+
+def maneuver_pairs(maneuver: Maneuver) -> tuple[str, ...]:
+    """The pairs that perform ``maneuver`` (the rule in the module docstring)."""
+    if maneuver.task == 3:
+        return (GENERALIZATION_PAIR,)
+    if maneuver.task == 4:
+        return (PRETRAIN_PAIR,)
+    train = OFFICIAL_SPLITS["train"]
+    index = MANEUVERS.index(maneuver)
+    count = maneuver.pairs - len(OFFICIAL_SPLITS["val"]) - len(OFFICIAL_SPLITS["test"])
+    block = tuple(train[(3 * index + k) % len(train)] for k in range(count))
+    return block + OFFICIAL_SPLITS["val"] + OFFICIAL_SPLITS["test"]
+
+
+def full_specs() -> list[TakeSpec]:
+    """Table I: each maneuver's takes spread over its pairs as evenly as possible."""
+    specs = []
+    for maneuver in MANEUVERS:
+        pairs = maneuver_pairs(maneuver)
+        for k, pair in enumerate(pairs):
+            count = maneuver.takes // len(pairs) + (k < maneuver.takes % len(pairs))
+            specs += [TakeSpec(pair, maneuver, n) for n in range(1, count + 1)]
+    return specs
+
+
+def preset_specs(preset: str) -> list[TakeSpec]:
+    """The takes of ``preset``: "full" (Table I, 908 takes), "demo" (one take per pair and maneuver of
+    tasks 1-2, three of task 3, two of task 4) or "tiny" (7 takes: train, val and test pairs, tasks 1-4)."""
+    if preset == "full":
+        return full_specs()
+    if preset == "demo":
+        counts = {3: 3, 4: 2}
+        return [TakeSpec(pair, m, n) for m in MANEUVERS for pair in maneuver_pairs(m)
+                for n in range(1, counts.get(m.task, 1) + 1)]
+    if preset == "tiny":
+        chosen = (("AA-RM", "ChairSideAssist"), ("RM-ED", "BedFullAssist"), ("SC-PH", "ChairHug"),
+                  ("GR-JW", "ChairLever"), ("GR-JW", "BedHug"), (GENERALIZATION_PAIR, "FloorFullAssist"),
+                  (PRETRAIN_PAIR, "Unconstrained"))
+        return [TakeSpec(pair, MANEUVER_BY_TOKEN[token], 1) for pair, token in chosen]
+    raise KinpredError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
+
+
+def take_rng(seed: int, spec: TakeSpec) -> np.random.Generator:
+    return np.random.default_rng([seed, zlib.crc32(spec.pair.encode()), MANEUVERS.index(spec.maneuver), spec.number])
+
+
+def session_date(seed: int, pair: str) -> str:
+    """The recording date of a pair (one session per pair), between June and December 2023."""
+    days = int(np.random.default_rng([seed, zlib.crc32(pair.encode()), 99]).integers(0, 200))
+    return (datetime.date(2023, 6, 1) + datetime.timedelta(days=days)).isoformat()
+
+
+def take_file_names(spec: TakeSpec, date: str) -> tuple[str, str]:
+    """(caregiver file, receiver file) names of a take, in the HHI-Assist pattern."""
+    cg, cr = spec.pair.split("-")
+    stem = f"{cg}(CG)_{cr}(CR)_{spec.maneuver.token}_Take {spec.number} [{date}]"
+    return f"{stem}_{cg}_50.bvh", f"{stem}_{cr}_50.bvh"
+
+
+def take_liveliness(rng: np.random.Generator, base: tasks.Liveliness = tasks.Liveliness()) -> tasks.Liveliness:
+    """Per-take variety of the movement amplitudes around ``base`` (about +-25%)."""
+    scale = lambda: float(rng.lognormal(0.0, 0.25))  # noqa: E731
+    return replace(base, spine_deg=base.spine_deg * scale(), head_deg=base.head_deg * scale(),
+                   sway_m=base.sway_m * scale(), free_hand_m=base.free_hand_m * scale(),
+                   maneuver=base.maneuver * float(rng.uniform(0.8, 1.2)))
+
+
+def generate_take(spec: TakeSpec, cg: Subject, cr: Subject, seed: int = 0,
+                  fps: float = HHI_FPS) -> tuple[Motion, Motion]:
+    """The (caregiver, receiver) motions of one take, at a random heading and place, with mocap noise."""
+    rng = take_rng(seed, spec)
+    live = take_liveliness(rng)
+    family: dict[int, Callable] = {
+        1: lambda: tasks.sit_to_stand(cg, cr, spec.maneuver.style, rng, fps, live),
+        2: lambda: tasks.lay_to_sit(cg, cr, spec.maneuver.style, rng, fps, live),
+        3: lambda: tasks.lay_to_stand(cg, cr, rng, fps, live),
+        4: lambda: tasks.unconstrained(cg, cr, rng, fps, live),
+    }
+    cg_pose, cr_pose = family[spec.maneuver.task]()
+    yaw = rng.uniform(0.0, 2.0 * np.pi)
+    shift = np.array([rng.uniform(-1.5, 1.5), 0.0, rng.uniform(-1.5, 1.5)])
+    return tuple(with_mocap_noise(moved(pose.motion(fps), yaw, shift), rng) for pose in (cg_pose, cr_pose))
+
+
+@contextmanager
+def single_torch_thread() -> Iterator[None]:
+    """Run torch single-threaded inside the block, restoring the caller's setting after.
+
+    The generator's FK and rotation conversions are many small tensor operations; intra-op threads only
+    add overhead there (measured 10x slower FK with 2 threads on a loaded 2-core machine).
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def generate_dataset(out_dir: str | Path, preset: str, seed: int = 0, progress: bool = True) -> list[Take]:
+    """Write the ``preset`` dataset under ``out_dir`` (BVH files and manifest.csv); return its takes."""
+    specs = preset_specs(preset)
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise KinpredError(f"cannot create the output folder: {error.strerror}", path=out_dir) from None
+    subjects: dict[str, Subject] = {}
+    with single_torch_thread():
+        takes = [write_take(out_dir, spec, subjects, seed)
+                 for spec in tqdm(specs, desc=f"synth {preset}", unit="take", disable=not progress)]
+    write_manifest(out_dir / "manifest.csv", takes)
+    return takes
+
+
+def write_take(out_dir: Path, spec: TakeSpec, subjects: dict[str, Subject], seed: int) -> Take:
+    """Generate one take and write its two BVH files; ``subjects`` caches bodies by initials."""
+    initials = spec.pair.split("-")
+    for person in initials:
+        if person not in subjects:
+            subjects[person] = sample_subject(person, seed)
+    motions = generate_take(spec, subjects[initials[0]], subjects[initials[1]], seed)
+    date = session_date(seed, spec.pair)
+    names = take_file_names(spec, date)
+    (out_dir / spec.pair).mkdir(exist_ok=True)
+    for motion, name in zip(motions, names):
+        write_bvh(out_dir / spec.pair / name, motion)
+    return Take(spec.maneuver.task, spec.maneuver.name, spec.pair, f"{spec.maneuver.token}_Take {spec.number} [{date}]",
+                f"{spec.pair}/{names[0]}", f"{spec.pair}/{names[1]}", motions[0].num_frames, HHI_FPS)

@@ -1,0 +1,61 @@
+"""Smooth time profiles, the building blocks of every phase of a take (vectorized over frames)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from scipy.signal import lfilter
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """Quintic 0 -> 1 step on [0, 1] with zero velocity and acceleration at both ends; clipped outside."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+
+
+def ramp(times: np.ndarray, start: float, duration: float) -> np.ndarray:
+    """(F,) smooth 0 -> 1 transition that begins at ``start`` seconds and lasts ``duration`` seconds."""
+    return smoothstep((times - start) / max(duration, 1e-6))
+
+
+def window(times: np.ndarray, start: float, rise: float, end: float, fall: float) -> np.ndarray:
+    """(F,) 0 -> 1 over [start, start + rise], back to 0 over [end, end + fall]."""
+    return ramp(times, start, rise) * (1.0 - ramp(times, end, fall))
+
+
+def lerp(a, b, weight: np.ndarray) -> np.ndarray:
+    """(F, ...) a + weight (b - a) for a per-frame ``weight`` (F,).
+
+    a and b are either per-frame values (F, ...) or constants (...) shared by all frames.
+    """
+    weight = np.asarray(weight)
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    value_ndim = max(x.ndim - (x.ndim > 0 and x.shape[0] == len(weight)) for x in (a, b))
+    return a + weight.reshape(weight.shape + (1,) * value_ndim) * (b - a)
+
+
+def smooth_noise(rng: np.random.Generator, frames: int, fps: float, shape: tuple[int, ...],
+                 timescale_s: float) -> np.ndarray:
+    """(frames, *shape) stationary Gaussian process with unit std and correlation time ``timescale_s``.
+
+    White noise low-passed by a Gaussian kernel of std ``timescale_s``; divided by the kernel's L2 norm
+    so the output has unit variance whatever the timescale.
+    """
+    sigma = max(timescale_s * fps, 1e-3)
+    pad = int(4 * sigma)
+    white = rng.standard_normal((frames + 2 * pad,) + tuple(shape))
+    smooth = gaussian_filter1d(white, sigma, axis=0, mode="reflect")[pad:pad + frames]
+    return smooth * np.sqrt(2.0 * np.sqrt(np.pi) * sigma)
+
+
+def delayed_follow(drive: np.ndarray, fps: float, delay_s: float, time_constant_s: float) -> np.ndarray:
+    """(F,) a follower's progress: ``drive`` (F,) delayed by ``delay_s`` then first-order lagged.
+
+    Causal: the output stays at drive[0] until ``delay_s`` after the drive first changes, which is
+    how the receiver reacts to the caregiver's pull.
+    """
+    shift = int(round(delay_s * fps))
+    delayed = np.concatenate([np.full(shift, drive[0]), drive[:len(drive) - shift]])
+    alpha = 1.0 - np.exp(-1.0 / max(time_constant_s * fps, 1e-6))
+    follow, _ = lfilter([alpha], [1.0, alpha - 1.0], delayed - delayed[0], zi=[0.0])
+    return follow + delayed[0]

@@ -1,0 +1,388 @@
+"""The maneuver families of Table I, one function each, in a scene frame (the receiver's furniture).
+
+Every family follows the same causal chain (see :mod:`coupling`): the caregiver reaches contact points
+on the receiver (``reach``), prepares, then pulls (``drive``); the receiver follows the pull after a
+reaction delay (``progress``); the caregiver's trunk keeps the contact points in reach and its feet step
+when the receiver's body moves away, so each agent's future depends on the other's past.
+
+Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
+X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
+shifts each take to a random heading and placement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinpred.data.synth.anthropometry import Subject
+from kinpred.data.synth.coupling import (contact_points, elbow_poles, facing, hands_to_nearest, heading_towards,
+                                         lean_to_reach, lever_grips, receiver_hands, resting_hands, shoulders)
+from kinpred.data.synth.poses import (BodyTargets, Pose, fit_pelvis_to_feet, rot_x, rot_y, solve_body,
+                                      with_arms)
+from kinpred.data.synth.profiles import delayed_follow, lerp, ramp, smooth_noise, smoothstep
+
+CHAIR_SEAT_RANGE_M = (0.4699, 0.5461)   # Table/Sec. III of the paper
+BED_HEIGHT_M = 0.4572
+
+
+@dataclass(frozen=True)
+class Liveliness:
+    """Amplitudes of the motion around the maneuver: idle sway, head and hand movement, scaled per take."""
+
+    spine_deg: float = 3.0
+    head_deg: float = 7.0
+    sway_m: float = 0.015
+    free_hand_m: float = 0.06
+    held_hand_m: float = 0.012
+    timescale_s: float = 0.8
+    maneuver: float = 1.0       # scales the receiver's forward lean and the caregiver's pull
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """Event times (s) of a take: reach, contact, pull, reaction, release, end."""
+
+    reach_start: float
+    reach_duration: float
+    prepare: float
+    pull_duration: float
+    delay: float
+    follow_time_constant: float
+    release: float          # np.inf: the caregiver keeps holding
+    end: float
+
+    @property
+    def contact(self) -> float:
+        return self.reach_start + self.reach_duration
+
+    @property
+    def pull_start(self) -> float:
+        return self.contact + self.prepare
+
+
+def sample_timeline(rng: np.random.Generator, pull_s: float, before_s: float, after_s: float) -> Timeline:
+    """Phase durations around the means ``pull_s`` (the movement), ``before_s`` (idle), ``after_s``."""
+    speed = rng.lognormal(0.0, 0.2)
+    reach_start = before_s * rng.uniform(0.5, 1.5)
+    reach = rng.uniform(0.9, 1.8) * speed
+    prepare = rng.uniform(0.3, 1.0)
+    pull = pull_s * speed * rng.uniform(0.8, 1.2)
+    delay = rng.uniform(0.25, 0.7)
+    moved_by = reach_start + reach + prepare + delay + pull
+    release = moved_by + rng.uniform(0.8, 2.0) if rng.random() < 0.5 else np.inf
+    return Timeline(reach_start, reach, prepare, pull, delay, rng.uniform(0.15, 0.4), release,
+                    moved_by + after_s * rng.uniform(0.7, 1.3))
+
+
+@dataclass
+class Couple:
+    """Time signals shared by both agents of a take, (F,) each."""
+
+    times: np.ndarray
+    reach: np.ndarray       # caregiver's hands: 0 at rest, 1 on the contact points
+    drive: np.ndarray       # caregiver's pull, 0 -> 1
+    progress: np.ndarray    # receiver's movement, 0 -> 1, follows the drive after the delay
+    engage: np.ndarray      # receiver's hands: 0 at rest, 1 holding the caregiver
+    contact_frame: int
+
+
+def couple_signals(timeline: Timeline, fps: float) -> Couple:
+    times = np.arange(int(round(timeline.end * fps)) + 1) / fps
+    release = 1.0 - ramp(times, timeline.release, 1.0)
+    reach = ramp(times, timeline.reach_start, timeline.reach_duration) * release
+    drive = ramp(times, timeline.pull_start, timeline.pull_duration)
+    progress = delayed_follow(drive, fps, timeline.delay, timeline.follow_time_constant)
+    engage = ramp(times, timeline.contact + 0.5 * timeline.delay, 0.8) * release
+    return Couple(times, reach, drive, progress, engage, int(round(timeline.contact * fps)))
+
+
+def time_of(signal: np.ndarray, times: np.ndarray, level: float) -> float:
+    """First time a rising (F,) ``signal`` reaches ``level`` (the last time if it never does)."""
+    index = int(np.searchsorted(signal, level))
+    return float(times[min(index, len(times) - 1)])
+
+
+def idle_spine(rng: np.random.Generator, frames: int, fps: float, live: Liveliness, scale: float = 1.0) -> np.ndarray:
+    """(F, 4, 3) ZXY angles (radians) of idle sway of Spine, Spine1 (trunk) and Neck, Head (looking around)."""
+    amplitude = np.deg2rad(np.array([live.spine_deg, live.spine_deg, live.head_deg, live.head_deg]))[:, None]
+    return scale * amplitude * smooth_noise(rng, frames, fps, (4, 3), live.timescale_s)
+
+
+def spine_angles(flexion: np.ndarray, idle: np.ndarray, look_up: float = 0.35) -> np.ndarray:
+    """(F, 4, 3) spine chain angles: ``flexion`` (F,) over Spine and Spine1, neck/head looking ``look_up`` back."""
+    angles = idle.copy()
+    angles[:, 0, 1] += 0.30 * flexion
+    angles[:, 1, 1] += 0.25 * flexion
+    angles[:, 2, 1] -= 0.6 * look_up * flexion
+    angles[:, 3, 1] -= 0.4 * look_up * flexion
+    return angles
+
+
+def foot_steps(times: np.ndarray, start: np.ndarray, end: np.ndarray, step_times: np.ndarray,
+               duration: float, lift: float) -> np.ndarray:
+    """(F, 2, 3) positions of two feet stepping from ``start`` to ``end`` (2, 3), foot k at ``step_times[k]``.
+
+    A foot stays planted before and after its step (no sliding) and lifts ``lift`` m in between.
+    """
+    feet = np.empty((len(times), 2, 3))
+    for foot in range(2):
+        phase = np.clip((times - step_times[foot]) / duration, 0.0, 1.0)
+        feet[:, foot] = lerp(start[foot], end[foot], smoothstep(phase))
+        feet[:, foot, 1] += lift * np.sin(np.pi * phase)
+    return feet
+
+
+def stance_feet(center: np.ndarray, yaw: float, width: float, stagger: float, ankle_height: float) -> np.ndarray:
+    """(2, 3) left and right ankle positions of a stance centred on ``center`` (3,) facing ``yaw``."""
+    forward, left = facing(np.array([yaw]))[0], facing(np.array([yaw + np.pi / 2]))[0]
+    feet = np.stack([center + left * width / 2 + forward * stagger / 2,
+                     center - left * width / 2 - forward * stagger / 2])
+    feet[:, 1] = ankle_height
+    return feet
+
+
+def standing_body(subject: Subject, feet: np.ndarray, foot_yaw: np.ndarray, yaw: np.ndarray,
+                  pelvis: np.ndarray, flexion: np.ndarray, idle: np.ndarray, sway: np.ndarray) -> BodyTargets:
+    """Body targets of an agent on its feet: ankles (F, 2, 3) planted or stepping, heading ``yaw`` (F,),
+    pelvis (F, 3) and trunk ``flexion`` (F,) (e.g. from :func:`lean_to_reach`), idle spine (F, 4, 3) and
+    pelvis ``sway`` (F, 3); the pelvis is lowered where the legs could not reach the feet."""
+    pelvis_rotation = rot_y(yaw) @ rot_x(0.45 * flexion)
+    knees = np.einsum("fij,sj->fsi", rot_y(yaw), np.array([[0.2, 0.0, 1.0], [-0.2, 0.0, 1.0]]))
+    body = BodyTargets(pelvis + sway, pelvis_rotation, spine_angles(flexion, idle), feet,
+                       rot_y(foot_yaw), knees)
+    return fit_pelvis_to_feet(subject, body)
+
+
+def caregiver_body(cg: Subject, couple: Couple, feet: np.ndarray, foot_yaw: np.ndarray, target: np.ndarray,
+                   pull_back: float, rng: np.random.Generator, live: Liveliness, fps: float) -> BodyTargets:
+    """The caregiver's trunk and legs: upright until it reaches, then leaning to keep ``target`` (F, 3)
+    (the middle of its contact points) in reach; leans back by ``pull_back`` (radians) while its pull
+    leads the receiver's progress."""
+    stance = feet.mean(axis=1)
+    stance[:, 1] = 0.0
+    yaw = np.unwrap(heading_towards(stance, target))
+    leaning, flexion = lean_to_reach(cg, stance, target, yaw)
+    upright = stance.copy()
+    upright[:, 1] = cg.standing_pelvis_height()
+    lead = np.clip(couple.drive - couple.progress, 0.0, 1.0) * couple.reach
+    pelvis = lerp(upright, leaning, couple.reach) - facing(yaw) * (0.08 * lead)[:, None]
+    flexion = couple.reach * flexion - live.maneuver * pull_back * lead
+    frames = len(couple.times)
+    sway = live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.3, 1.0])
+    return standing_body(cg, feet, foot_yaw, yaw, pelvis, flexion, idle_spine(rng, frames, fps, live), sway)
+
+
+def finish_arms(style: str, cg_body: Pose, cr_body: Pose, cr_rest: np.ndarray, couple: Couple, near_side: str,
+                rng: np.random.Generator, live: Liveliness, fps: float) -> tuple[Pose, Pose]:
+    """Both agents' arms: the receiver's hands hold the caregiver, the caregiver's hands the receiver."""
+    frames = len(couple.times)
+    cr_wrists = receiver_hands(style, cr_body, cg_body, cr_rest, couple.engage, couple.contact_frame)
+    held = couple.engage[:, None, None] if style not in ("full", "axilla") else 0.0
+    free = live.free_hand_m * (1.0 - held) + live.held_hand_m * held
+    cr_wrists = cr_wrists + free * smooth_noise(rng, frames, fps, (2, 3), live.timescale_s)
+    cr = with_arms(cr_body, cr_wrists, elbow_poles(cr_body))
+    if style == "lever":
+        points = np.stack([cr.positions[:, 8], cr.positions[:, 12]], axis=1)  # the receiver's wrists
+    else:
+        points = contact_points(style, cr, near_side)
+    points = hands_to_nearest(points, shoulders(cg_body), couple.contact_frame)
+    rest = resting_hands(cg_body, "sides")
+    wobble = smooth_noise(rng, frames, fps, (2, 3), live.timescale_s)
+    reach = couple.reach[:, None, None]
+    cg_wrists = lerp(rest, points, couple.reach) + (live.free_hand_m * (1 - reach) + live.held_hand_m * reach) * wobble
+    outward = 0.9 if style == "hug" else 0.5
+    return with_arms(cg_body, cg_wrists, elbow_poles(cg_body, outward)), cr
+
+
+def lean_target(style: str, cr_body: Pose, near_side: str) -> np.ndarray:
+    """(F, 3) the point the caregiver's trunk leans towards: the middle of its future contact points."""
+    if style == "lever":
+        return body_chest(cr_body) + np.array([0.0, -0.12 * cr_body.subject.height, 0.0])
+    return contact_points(style, cr_body, near_side).mean(axis=1)
+
+
+def body_chest(pose: Pose) -> np.ndarray:
+    return pose.positions[:, 2]
+
+
+def caregiver_steps(times: np.ndarray, progress: np.ndarray, feet0: np.ndarray, shift: np.ndarray,
+                    rng: np.random.Generator) -> np.ndarray:
+    """(F, 2, 3) caregiver feet that step by ``shift`` (3,) as the receiver's progress passes ~0.45 and ~0.65."""
+    first = rng.integers(2)
+    step_times = np.empty(2)
+    step_times[first] = time_of(progress, times, rng.uniform(0.35, 0.5))
+    step_times[1 - first] = time_of(progress, times, rng.uniform(0.6, 0.75))
+    return foot_steps(times, feet0, feet0 + shift, step_times, rng.uniform(0.5, 0.8), rng.uniform(0.05, 0.09))
+
+
+# ----------------------------------------------------------------------------------------------- families
+
+def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
+                 live: Liveliness) -> tuple[Pose, Pose]:
+    """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
+    tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=2.8)
+    couple = couple_signals(tl, fps)
+    times, p = couple.times, couple.progress
+    h = cr.height
+    seat = rng.uniform(*CHAIR_SEAT_RANGE_M)
+    feet_z = cr.length("LeftLeg") - rng.uniform(0.03, 0.12)
+    toe_out = np.deg2rad(rng.uniform(4.0, 15.0))
+    cr_feet = np.array([[s * (0.052 * h + rng.uniform(0.01, 0.06)), cr.ankle_height, feet_z] for s in (1, -1)])
+    seated = np.array([0.0, seat + 0.075 * h, 0.0])
+    standing = np.array([0.0, cr.standing_pelvis_height(), feet_z - rng.uniform(0.0, 0.05)])
+    lean = np.deg2rad(rng.uniform(30.0, 50.0)) * live.maneuver
+    flexion = (lean * smoothstep(p / 0.35) * (1.0 - smoothstep((p - 0.45) / 0.5))
+               + np.deg2rad(rng.uniform(0.0, 10.0)) * (1.0 - p))
+    pelvis = np.empty((len(times), 3))
+    pelvis[:, 0] = 0.0
+    pelvis[:, 1] = lerp(seated[1], standing[1], smoothstep((p - 0.33) / 0.62))
+    pelvis[:, 2] = lerp(seated[2], standing[2], smoothstep((p - 0.2) / 0.75))
+    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), rng, live, fps)
+    near_side = "Right"
+    if style == "side":
+        center = np.array([-rng.uniform(0.45, 0.65), 0.0, rng.uniform(0.0, 0.3)])
+        shift = np.array([0.0, 0.0, standing[2] * rng.uniform(0.6, 1.0)])
+    else:
+        gap = rng.uniform(0.35, 0.5) if style == "hug" else rng.uniform(0.45, 0.65)
+        center = np.array([rng.uniform(-0.1, 0.1), 0.0, feet_z + gap])
+        shift = np.array([rng.uniform(-0.05, 0.05), 0.0, rng.uniform(0.15, 0.3)])
+    target = lean_target(style, cr_body, near_side)
+    yaw0 = heading_towards(center[None], target[:1])[0]
+    feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
+    cg_feet = caregiver_steps(times, p, feet0, shift, rng)
+    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
+                                            np.deg2rad(15.0 if style == "lever" else 6.0), rng, live, fps))
+    return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps)
+
+
+def seated_receiver(cr: Subject, times: np.ndarray, pelvis: np.ndarray, flexion: np.ndarray, feet: np.ndarray,
+                    foot_yaw: np.ndarray, rng: np.random.Generator, live: Liveliness, fps: float) -> Pose:
+    """The receiver's trunk and legs from a pelvis path (F, 3) and trunk flexion (F,), feet planted (2, 3)."""
+    frames = len(times)
+    sway = 0.3 * live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.2, 1.0])
+    body = BodyTargets(pelvis + sway, rot_x(0.45 * flexion), spine_angles(flexion, idle_spine(rng, frames, fps, live)),
+                       np.broadcast_to(feet, (frames, 2, 3)).copy(), rot_y(np.broadcast_to(foot_yaw, (frames, 2))),
+                       np.broadcast_to(np.array([[0.2, 0.0, 1.0], [-0.2, 0.0, 1.0]]), (frames, 2, 3)).copy())
+    return solve_body(cr, fit_pelvis_to_feet(cr, body))
+
+
+def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
+               live: Liveliness) -> tuple[Pose, Pose]:
+    """Task 2: the receiver sits up from lying on a bed (45.72 cm) to sitting on its edge; full assist,
+    side assist or front (hug)."""
+    tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=5.5)
+    couple = couple_signals(tl, fps)
+    times, p = couple.times, couple.progress
+    frames, h = len(times), cr.height
+    lying = np.array([rng.uniform(-0.1, 0.1), BED_HEIGHT_M + 0.055 * h, -rng.uniform(0.3, 0.4)])
+    sitting = np.array([lying[0] + rng.uniform(0.0, 0.15), BED_HEIGHT_M + 0.075 * h, -rng.uniform(0.1, 0.16)])
+    sit_up = smoothstep(p / 0.75)
+    pitch = np.deg2rad(-90.0) * (1.0 - sit_up) + np.deg2rad(rng.uniform(0.0, 10.0)) * sit_up
+    yaw = np.deg2rad(90.0) * (1.0 - smoothstep((p - 0.15) / 0.8))
+    curl = np.deg2rad(rng.uniform(10.0, 25.0)) * live.maneuver * np.sin(np.pi * np.clip(p / 0.8, 0.0, 1.0))
+    pelvis = lerp(lying, sitting, smoothstep((p - 0.1) / 0.85))
+    rotation = rot_y(yaw) @ rot_x(pitch)
+    leg = 0.025 * h + 0.96 * cr.leg_length
+    spread = 0.06 * h
+    feet_lying = np.array([[lying[0] + leg, BED_HEIGHT_M + 0.05, lying[2] - s * spread] for s in (1, -1)])
+    feet_z = rng.uniform(0.18, 0.28)
+    feet_sitting = np.array([[sitting[0] + s * spread, cr.ankle_height, feet_z] for s in (1, -1)])
+    swing = smoothstep((p - 0.3) / 0.6)
+    feet = lerp(feet_lying, feet_sitting, swing)
+    feet[..., 1] += 0.25 * np.sin(np.pi * swing)[:, None]
+    toe_out = np.deg2rad(rng.uniform(4.0, 15.0))
+    foot_yaw = np.deg2rad(90.0) * (1.0 - swing)[:, None] + np.array([toe_out, -toe_out]) * swing[:, None]
+    foot_rotation = rot_y(foot_yaw) @ rot_x(np.deg2rad(-80.0) * (1.0 - swing))[:, None]
+    knees = np.einsum("fij,sj->fsi", rotation, np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]]))
+    angles = spine_angles(curl, idle_spine(rng, frames, fps, live))
+    cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
+    near_side = "Right"
+    center = np.array([lying[0] - rng.uniform(0.0, 0.25), 0.0, rng.uniform(0.32, 0.45)])
+    target = lean_target(style, cr_body, near_side)
+    yaw0 = heading_towards(center[None], target[:1])[0]
+    feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
+    shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
+    cg_feet = caregiver_steps(times, p, feet0, shift, rng)
+    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
+                                            np.deg2rad(10.0 if style == "hug" else 5.0), rng, live, fps))
+    rest = resting_hands(cr_body, "chest" if style == "full" else "sides")
+    return finish_arms(style, cg_body, cr_body, rest, couple, near_side, rng, live, fps)
+
+
+def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
+                 live: Liveliness) -> tuple[Pose, Pose]:
+    """Task 3: the receiver rises from lying on the floor to standing, the caregiver lifting from behind
+    under the arms (full assist)."""
+    tl = sample_timeline(rng, pull_s=7.0, before_s=1.5, after_s=3.0)
+    couple = couple_signals(tl, fps)
+    times, p = couple.times, couple.progress
+    frames, h = len(times), cr.height
+    floor_pelvis = 0.055 * h
+    feet_z = rng.uniform(0.26, 0.34) * h / 1.69
+    lean = np.deg2rad(rng.uniform(25.0, 40.0)) * live.maneuver
+    sit_up = smoothstep(p / 0.45)
+    pitch = np.deg2rad(-90.0) * (1.0 - sit_up) + lean * sit_up * (1.0 - smoothstep((p - 0.7) / 0.3))
+    pelvis = np.empty((frames, 3))
+    pelvis[:, 0] = 0.0
+    pelvis[:, 2] = (feet_z - 0.03) * smoothstep((p - 0.5) / 0.25)
+    pelvis[:, 1] = lerp(floor_pelvis, cr.standing_pelvis_height(), smoothstep((p - 0.55) / 0.45))
+    leg = 0.025 * h + 0.96 * cr.leg_length
+    spread = 0.055 * h
+    draw = smoothstep((p - 0.1) / 0.35)
+    feet = lerp(np.array([[s * spread, 0.05, leg] for s in (1, -1)]),
+                np.array([[s * (spread + 0.03), cr.ankle_height, feet_z] for s in (1, -1)]), draw)
+    foot_rotation = np.broadcast_to(rot_x(np.deg2rad(-80.0) * (1.0 - draw))[:, None], (frames, 2, 3, 3))
+    knees = np.einsum("fij,sj->fsi", rot_x(pitch), np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]]))
+    angles = spine_angles(0.3 * pitch.clip(0.0, None), idle_spine(rng, frames, fps, live))
+    body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
+    cr_body = solve_body(cr, body)
+    center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
+    target = lean_target("axilla", cr_body, "Right")
+    feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
+    cg_feet = caregiver_steps(times, p, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng)
+    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0,
+                                            rng, live, fps))
+    rest = resting_hands(cr_body, "sides")
+    return finish_arms("axilla", cg_body, cr_body, rest, couple, "Right", rng, live, fps)
+
+
+def unconstrained(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
+                  live: Liveliness) -> tuple[Pose, Pose]:
+    """Task 4: both stand facing each other and move freely (sway, look around, gesture, step); no contact."""
+    duration = rng.uniform(18.0, 35.0)
+    times = np.arange(int(round(duration * fps)) + 1) / fps
+    frames = len(times)
+    distance = rng.uniform(0.8, 1.5)
+    poses = []
+    for subject, center, facing_yaw in ((cg, np.array([0.0, 0.0, 0.0]), 0.0),
+                                        (cr, np.array([0.0, 0.0, distance]), np.pi)):
+        feet0 = stance_feet(center, facing_yaw, rng.uniform(0.2, 0.35), rng.uniform(-0.1, 0.1), subject.ankle_height)
+        feet = free_steps(times, feet0, rng)
+        stance = feet.mean(axis=1)
+        stance[:, 1] = subject.standing_pelvis_height()
+        yaw = facing_yaw + np.deg2rad(20.0) * smooth_noise(rng, frames, fps, (), 3.0)
+        sway = live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.3, 1.0])
+        flexion = np.deg2rad(8.0) * np.abs(smooth_noise(rng, frames, fps, (), 2.0))
+        body = standing_body(subject, feet, np.full((frames, 2), facing_yaw), yaw, stance, flexion,
+                             idle_spine(rng, frames, fps, live, scale=1.5), sway)
+        pose = solve_body(subject, body)
+        wrists = resting_hands(pose, "sides") + 2.5 * live.free_hand_m * np.abs(
+            smooth_noise(rng, frames, fps, (2, 3), 1.2)) * np.array([0.3, 1.5, 1.0])
+        poses.append(with_arms(pose, wrists, elbow_poles(pose)))
+    return poses[0], poses[1]
+
+
+def free_steps(times: np.ndarray, feet0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(F, 2, 3) feet that make a few random steps (both feet, one after the other) during the take."""
+    feet = np.broadcast_to(feet0, (len(times), 2, 3)).copy()
+    for start in np.sort(rng.uniform(1.0, times[-1] - 2.0, size=rng.integers(1, 4))):
+        shift = np.array([rng.uniform(-0.25, 0.25), 0.0, rng.uniform(-0.25, 0.25)])
+        first = rng.integers(2)
+        step_times = np.array([start, start]) + np.where(np.arange(2) == first, 0.0, 0.6)
+        current = feet[-1]
+        moved = foot_steps(times, current, current + shift, step_times, 0.55, 0.06)
+        later = times >= start
+        feet[later] = moved[later]
+    return feet
