@@ -15,6 +15,7 @@ from kinpred.errors import KinpredError
 
 # Command modules under kinpred.cli, in the order ``kinpred --help`` lists them.
 COMMAND_MODULES = (
+    "synth",
     "inspect",
     "index",
     "urdf",
