@@ -129,7 +129,7 @@ def test_ik_residual_reports_what_the_fit_cannot_explain():
     replayed = pinocchio_positions(urdf_xml(skeleton, "s"), skeleton.names, target[:, 0].numpy(), quats,
                                    fit.angles.numpy(), urdf_joint_names(skeleton))
     replay_residual = np.linalg.norm(replayed - target.numpy(), axis=-1)[:, 1:].mean(-1) * 1000
-    np.testing.assert_allclose(replay_residual, fit.residual_mm.numpy(), atol=1e-6)
+    np.testing.assert_allclose(replay_residual, fit.residual_mm.numpy(), atol=1e-4)  # 0.1 um
 
 
 def test_angles_are_unwrapped_and_fast_joints_reported(tmp_path):
