@@ -1,0 +1,317 @@
+"""IDD: the interaction-aware CSDI-style conditional diffusion model of HHI-Assist (and TCD, its one-agent twin).
+
+The denoiser works on a grid of K feature tokens × L time positions with `channels` channels each:
+
+    input (observed values masked, noisy unobserved values) → per-token linear → ReLU
+    blocks × [ + step embedding → temporal transformer layer (over L) → feature transformer layer (over K)
+               → + side information → gated activation sigmoid·tanh → residual (x + r) / √2, skip ]
+    Σ skip / √blocks → linear → ReLU → per-token linear (zero-initialized) → ε̂
+
+Side information per (token, position): sinusoidal frame embedding (frame_embedding), learned token
+embedding (feature_embedding) and the observation-mask channel, projected in every block.
+
+Tokens: "scalar" is the paper's model — one token per coordinate of both people (K = A·D), shared input
+and output projections. "joint" gives each (agent, joint) one token (K = A·J, J = len(token_slices)), its
+slice of features embedded by a linear of its own (the root token may be wider than the others).
+interaction=False is TCD: agents are folded into the batch, so the feature attention never sees the partner.
+
+Time: "frames" denoises the L = T frames of the window, the observed entries entering as the condition
+(CSDI). "dct" denoises, instead, the first L = dct_coefficients DCT coefficients over the window of the
+residual to the held observation (each agent's last observed frame repeated, as siMLPe's residual); the
+condition is the DCT of that held observation and of the mask. Every coefficient depends on the unobserved
+frames, so all of them are denoised; observed frames are copied back after the inverse DCT.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from kinpred.errors import KinpredError
+from kinpred.losses import diffusion_mse
+from kinpred.models.base import Predictor, StepOutput, check_window, copy_observed, hold_last_observed
+from kinpred.models.dct import dct_matrix
+from kinpred.models.diffusion import SAMPLERS, NoiseSchedule
+
+
+@dataclass
+class IDDConfig:
+    """IDD hyper-parameters. The defaults are the fast CPU configuration; ``IDDConfig.paper()`` is the paper's.
+
+    Paper (HHI-Assist, official code): 4 blocks, 64 channels, 8 heads, feed-forward 64, step embedding 128,
+    frame embedding 128, feature embedding 16, cosine schedule, T = 50, ε-prediction, scalar tokens, frames.
+    """
+
+    blocks: int = 2
+    channels: int = 64
+    heads: int = 8
+    ff: int = 64
+    step_embedding: int = 128
+    frame_embedding: int = 128
+    feature_embedding: int = 16
+    schedule: str = "cosine"
+    steps: int = 50
+    tokens: str = "joint"
+    interaction: bool = True
+    time_basis: str = "dct"
+    dct_coefficients: int = 16
+    dropout: float = 0.1
+
+    @classmethod
+    def paper(cls, **overrides) -> "IDDConfig":
+        """The configuration that reproduces the paper's model."""
+        paper = dict(blocks=4, channels=64, tokens="scalar", time_basis="frames")
+        return cls(**{**paper, **overrides})
+
+    def validate(self, frames: int) -> None:
+        if self.tokens not in ("joint", "scalar"):
+            raise KinpredError(f"idd: tokens must be 'joint' or 'scalar', got {self.tokens!r}")
+        if self.time_basis not in ("frames", "dct"):
+            raise KinpredError(f"idd: time_basis must be 'frames' or 'dct', got {self.time_basis!r}")
+        if self.time_basis == "dct" and not 1 <= self.dct_coefficients <= frames:
+            raise KinpredError(f"idd: dct_coefficients must be in [1, {frames}], got {self.dct_coefficients}")
+        if self.channels % self.heads:
+            raise KinpredError(f"idd: channels ({self.channels}) must be a multiple of heads ({self.heads})")
+        for name in ("blocks", "channels", "heads", "ff", "step_embedding", "frame_embedding",
+                     "feature_embedding", "steps"):
+            if getattr(self, name) < 1:
+                raise KinpredError(f"idd: {name} must be >= 1, got {getattr(self, name)}")
+        if self.step_embedding % 2 or self.frame_embedding % 2:
+            raise KinpredError("idd: step_embedding and frame_embedding must be even")
+
+
+def sinusoidal_embedding(positions: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
+    """(..., dim) Transformer position embedding of positions (...): sin at even, cos at odd channels."""
+    frequencies = max_period ** (-torch.arange(0, dim, 2, dtype=torch.float32, device=positions.device) / dim)
+    angles = positions[..., None].float() * frequencies
+    return torch.stack([angles.sin(), angles.cos()], dim=-1).flatten(-2)
+
+
+class StepEmbedding(nn.Module):
+    """CSDI's diffusion-step embedding: 64 log-spaced sin/cos frequencies → 2 × (linear, SiLU)."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        half = dim // 2
+        self.register_buffer("frequencies", 10.0 ** (torch.arange(half) / max(half - 1, 1) * 4.0),
+                             persistent=False)
+        self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.SiLU(), nn.Linear(dim, dim), nn.SiLU())
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        """(B, dim) from t (B,) long."""
+        angles = t[:, None].float() * self.frequencies
+        return self.mlp(torch.cat([angles.sin(), angles.cos()], dim=-1))
+
+
+class TokenLinear(nn.Module):
+    """A linear map per token group: (..., K, W_in) → (..., K, W_out); groups = K, or 1 (shared by all)."""
+
+    def __init__(self, groups: int, width_in: int, width_out: int, zero_init: bool = False):
+        super().__init__()
+        bound = 1 / math.sqrt(width_in)
+        self.weight = nn.Parameter(torch.empty(groups, width_in, width_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(groups, width_out).uniform_(-bound, bound))
+        if zero_init:
+            nn.init.zeros_(self.weight)
+            nn.init.zeros_(self.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.weight.shape[0] == 1:
+            return x @ self.weight[0] + self.bias[0]
+        return torch.einsum("...kw,kwo->...ko", x, self.weight) + self.bias
+
+
+class ResidualBlock(nn.Module):
+    """One CSDI residual block on h (B, K, L, C) with the block's side term (B, K, L, 2C)."""
+
+    def __init__(self, config: IDDConfig):
+        super().__init__()
+        c = config.channels
+
+        def layer() -> nn.TransformerEncoderLayer:
+            return nn.TransformerEncoderLayer(c, config.heads, config.ff, config.dropout, activation="gelu",
+                                              batch_first=True)
+
+        self.step_projection = nn.Linear(config.step_embedding, c)
+        self.time_layer, self.feature_layer = layer(), layer()
+        self.mid_projection = nn.Linear(c, 2 * c)
+        self.output_projection = nn.Linear(c, 2 * c)
+
+    def forward(self, h: torch.Tensor, step: torch.Tensor, side: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """h (B, K, L, C), step (B, E_step), side (B, K, L, 2C) → (residual output, skip), both (B, K, L, C)."""
+        b, k, l, c = h.shape
+        y = h + self.step_projection(step)[:, None, None, :]
+        if l > 1:
+            y = self.time_layer(y.reshape(b * k, l, c)).reshape(b, k, l, c)
+        if k > 1:
+            y = self.feature_layer(y.transpose(1, 2).reshape(b * l, k, c)).reshape(b, l, k, c).transpose(1, 2)
+        gate, value = (self.mid_projection(y) + side).chunk(2, dim=-1)
+        residual, skip = self.output_projection(torch.sigmoid(gate) * torch.tanh(value)).chunk(2, dim=-1)
+        return (h + residual) / math.sqrt(2.0), skip
+
+
+class Denoiser(nn.Module):
+    """ε̂ (B, L, A, D) from the condition, the noisy input (both (B, L, A, D)), the mask side channel (B, L, A)
+    and the diffusion step t (B,)."""
+
+    def __init__(self, config: IDDConfig, dim: int, token_slices: Sequence[slice], positions: int, agents: int):
+        super().__init__()
+        self.config, self.agents = config, agents
+        slices = [slice(d, d + 1) for d in range(dim)] if config.tokens == "scalar" else list(token_slices)
+        covered = sorted(d for s in slices for d in range(dim)[s])
+        if covered != list(range(dim)):
+            raise KinpredError(f"idd: token_slices must partition the {dim} features, got {slices}")
+        width = max(len(range(dim)[s]) for s in slices)
+        index = torch.zeros(len(slices), width, dtype=torch.long)
+        valid = torch.zeros(len(slices), width, dtype=torch.bool)
+        for token, s in enumerate(slices):
+            features = list(range(dim)[s])
+            index[token, :len(features)] = torch.tensor(features)
+            valid[token, :len(features)] = True
+        self.register_buffer("token_index", index, persistent=False)        # (K_a, W) feature of each slot
+        self.register_buffer("token_valid", valid, persistent=False)        # (K_a, W)
+        # feature d sits at flat slot feature_slot[d] of the (K_a * W) token grid
+        self.register_buffer("feature_slot", torch.nonzero(valid.flatten())[:, 0][
+            torch.argsort(index[valid])], persistent=False)
+        tokens, groups = len(slices), 1 if config.tokens == "scalar" else len(slices)
+        c = config.channels
+        self.input_projection = TokenLinear(groups, 2 * width, c)
+        self.step_embedding = StepEmbedding(config.step_embedding)
+        self.register_buffer("frame_embedding", sinusoidal_embedding(torch.arange(positions),
+                                                                     config.frame_embedding), persistent=False)
+        self.token_embedding = nn.Embedding(agents * tokens, config.feature_embedding)
+        side = config.frame_embedding + config.feature_embedding + 1
+        self.side_projections = nn.ModuleList(nn.Linear(side, 2 * c) for _ in range(config.blocks))
+        self.blocks = nn.ModuleList(ResidualBlock(config) for _ in range(config.blocks))
+        self.skip_projection = nn.Linear(c, c)
+        self.output_projection = TokenLinear(groups, c, width, zero_init=True)
+
+    def to_tokens(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, L, A, D) → (B, A, K_a, L, W), padding slots zero."""
+        tokens = x[..., self.token_index] * self.token_valid
+        return tokens.permute(0, 2, 3, 1, 4)
+
+    def from_tokens(self, tokens: torch.Tensor) -> torch.Tensor:
+        """(B, A, K_a, L, W) → (B, L, A, D)."""
+        b, a, k, l, w = tokens.shape
+        return tokens.permute(0, 3, 1, 2, 4).reshape(b, l, a, k * w)[..., self.feature_slot]
+
+    def side_terms(self, side_mask: torch.Tensor) -> list[torch.Tensor]:
+        """Per block (B, A·K_a, L, 2C): the block's projection of [frame emb, token emb, mask], computed as
+        the sum of its three parts (identical to projecting the concatenation, without building it)."""
+        e_frame, e_token = self.config.frame_embedding, self.config.feature_embedding
+        mask = side_mask.permute(0, 2, 1)[:, :, None, :, None]              # (B, A, 1, L, 1)
+        terms = []
+        for projection in self.side_projections:
+            w_frame, w_token, w_mask = projection.weight.split([e_frame, e_token, 1], dim=1)
+            frame = self.frame_embedding @ w_frame.T                          # (L, 2C)
+            token = (self.token_embedding.weight @ w_token.T + projection.bias).view(self.agents, -1, 1,
+                                                                                     frame.shape[-1])
+            term = token + frame + mask * w_mask[:, 0]                        # (B, A, K_a, L, 2C)
+            terms.append(term.flatten(1, 2))
+        return terms
+
+    def forward(self, condition: torch.Tensor, noisy: torch.Tensor, side_mask: torch.Tensor,
+                t: torch.Tensor) -> torch.Tensor:
+        b, l, a, _ = noisy.shape
+        tokens = torch.cat([self.to_tokens(condition), self.to_tokens(noisy)], dim=-1)
+        h = torch.relu(self.input_projection(tokens.transpose(-2, -3)).transpose(-2, -3))  # (B, A, K_a, L, C)
+        k = h.shape[2]
+        step = self.step_embedding(t)
+        sides = self.side_terms(side_mask)
+        if self.config.interaction:
+            h = h.flatten(1, 2)                                               # (B, A·K_a, L, C)
+        else:                                                                 # TCD: one agent per sequence
+            h = h.flatten(0, 1)                                               # (B·A, K_a, L, C)
+            step = step.repeat_interleave(a, dim=0)
+            sides = [s.reshape(b * a, k, l, -1) for s in sides]
+        skip = 0
+        for block, side in zip(self.blocks, sides):
+            h, s = block(h, step, side)
+            skip = skip + s
+        h = torch.relu(self.skip_projection(skip / math.sqrt(len(self.blocks))))
+        h = h.reshape(b, a, k, l, -1)
+        eps = self.output_projection(h.transpose(-2, -3)).transpose(-2, -3)  # (B, A, K_a, L, W)
+        return self.from_tokens(eps)
+
+
+class IDD(Predictor):
+    """IDD (interaction=True) or TCD (interaction=False) on normalized pair features (B, T, A, D)."""
+
+    is_learned = True
+    is_stochastic = True
+
+    def __init__(self, config: IDDConfig, dim: int, token_slices: Sequence[slice], observed: int, future: int,
+                 agents: int = 2):
+        super().__init__()
+        frames = observed + future
+        config.validate(frames)
+        self.config, self.dim, self.agents, self.frames = config, dim, agents, frames
+        self.schedule = NoiseSchedule(config.schedule, config.steps)
+        positions = config.dct_coefficients if config.time_basis == "dct" else frames
+        if config.time_basis == "dct":
+            self.register_buffer("dct", dct_matrix(frames, positions), persistent=False)  # (L, T)
+        self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
+
+    def _prepare(self, window: torch.Tensor, observed_mask: torch.Tensor):
+        """The denoiser's condition (B, L, A, D) and mask channel (B, L, A), and the held observation."""
+        mask = observed_mask.to(window.dtype)
+        if self.config.time_basis == "frames":
+            return window * mask[..., None], mask, None
+        held = hold_last_observed(window, observed_mask)
+        return self._dct(held), torch.einsum("lt,bta->bla", self.dct, mask), held
+
+    def _dct(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.einsum("lt,btad->blad", self.dct, x)
+
+    def _eps(self, x_t, t, condition, side_mask, observed_mask):
+        if self.config.time_basis == "frames":
+            x_t = x_t * (~observed_mask)[..., None]
+        return self.denoiser(condition, x_t, side_mask, t)
+
+    def _to_window(self, z: torch.Tensor, window: torch.Tensor, observed_mask: torch.Tensor, held) -> torch.Tensor:
+        """(B, T, A, D) window from a clean value z in the diffusion space, observed entries copied."""
+        if self.config.time_basis == "dct":
+            z = held + torch.einsum("lt,blad->btad", self.dct, z)
+        return copy_observed(z, window, observed_mask)
+
+    def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
+        """ε-MSE on the unobserved entries ("frames") or on all DCT coefficients ("dct"), at a random step."""
+        check_window(window, observed_mask, self.agents, self.dim)
+        condition, side_mask, held = self._prepare(window, observed_mask)
+        x0 = window if held is None else self._dct(window - held)
+        t = torch.randint(0, self.schedule.steps, (window.shape[0],), device=window.device)
+        noise = torch.randn_like(x0)
+        x_t = self.schedule.add_noise(x0, t, noise)
+        eps = self._eps(x_t, t, condition, side_mask, observed_mask)
+        if held is None:
+            loss_mask = (~observed_mask)[..., None].expand_as(x0)
+        else:
+            loss_mask = torch.ones_like(x0, dtype=torch.bool)
+        losses = {"diffusion": diffusion_mse(eps, noise, loss_mask)}
+        estimate = self._to_window(self.schedule.x0_from_eps(x_t, t, eps), window, observed_mask, held)
+        return StepOutput(losses=losses, estimate=estimate)
+
+    @torch.no_grad()
+    def predict(self, window: torch.Tensor, observed_mask: torch.Tensor, samples: int = 1,
+                steps: int | None = None, sampler: str = "ddim",
+                generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, N, T, A, D): N samples per window, drawn together as one batch of B·N."""
+        check_window(window, observed_mask, self.agents, self.dim)
+        if sampler not in SAMPLERS:
+            raise KinpredError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        if samples < 1:
+            raise KinpredError(f"samples must be >= 1, got {samples}")
+        b = window.shape[0]
+        window = window.repeat_interleave(samples, dim=0)
+        observed_mask = observed_mask.repeat_interleave(samples, dim=0)
+        condition, side_mask, held = self._prepare(window, observed_mask)
+        shape = condition.shape
+        x_T = torch.randn(shape, generator=generator, device=window.device, dtype=window.dtype)
+        z = SAMPLERS[sampler](lambda x, t: self._eps(x, t, condition, side_mask, observed_mask),
+                              self.schedule, x_T, steps=steps, generator=generator)
+        return self._to_window(z, window, observed_mask, held).view(b, samples, *window.shape[1:])

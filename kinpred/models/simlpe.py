@@ -1,0 +1,133 @@
+"""siMLPe (Guo et al., WACV 2023; dulucas/siMLPe) on pair features: both agents' D features per frame form
+the spatial axis (A·D), the observed frames the temporal axis.
+
+    DCT over the O observed frames → spatial FC → blocks × [x + LN_spatial(temporal FC(x))] → spatial FC
+    → inverse DCT → first F frames + the last observed frame (residual)
+Losses: MSE of the predicted future ("prediction") and the velocity loss ("velocity": L2 norm, per agent and
+frame, of the error of frame-to-frame differences; siMLPe takes it per joint on positions).
+All three of DCT, residual and velocity loss are on, as published (the HHI-Assist repository's copy had them
+off). Only the plain mask (the first O frames of every agent observed) is supported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from kinpred.errors import KinpredError
+from kinpred.losses import velocity_loss
+from kinpred.models.base import Predictor, StepOutput, check_window, copy_observed
+from kinpred.models.dct import dct_matrix
+from kinpred.models.masks import observed_mask as plain_mask
+
+
+@dataclass
+class SiMLPeConfig:
+    """siMLPe hyper-parameters; defaults are the published Human3.6M configuration."""
+
+    blocks: int = 48
+    dct: bool = True
+    residual: bool = True
+    velocity: bool = True
+
+    def validate(self) -> None:
+        if self.blocks < 1:
+            raise KinpredError(f"simlpe: blocks must be >= 1, got {self.blocks}")
+
+
+class SpatialLayerNorm(nn.Module):
+    """siMLPe's LN: normalizes x (B, S, T) over the spatial axis S, with a learned scale and shift per S."""
+
+    def __init__(self, features: int, eps: float = 1e-5):
+        super().__init__()
+        self.eps = eps
+        self.scale = nn.Parameter(torch.ones(1, features, 1))
+        self.shift = nn.Parameter(torch.zeros(1, features, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        mean = x.mean(dim=1, keepdim=True)
+        var = ((x - mean) ** 2).mean(dim=1, keepdim=True)
+        return (x - mean) / (var + self.eps).sqrt() * self.scale + self.shift
+
+
+class MLPBlock(nn.Module):
+    """x + LN_spatial(temporal FC(x)) on x (B, S, T); the FC starts near zero (xavier gain 1e-8)."""
+
+    def __init__(self, features: int, frames: int):
+        super().__init__()
+        self.temporal_fc = nn.Linear(frames, frames)
+        nn.init.xavier_uniform_(self.temporal_fc.weight, gain=1e-8)
+        nn.init.zeros_(self.temporal_fc.bias)
+        self.norm = SpatialLayerNorm(features)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.norm(self.temporal_fc(x))
+
+
+class SiMLPe(Predictor):
+    """siMLPe predicting F future frames of all agents from O observed frames, (B, T = O + F, A, D)."""
+
+    is_learned = True
+    is_stochastic = False
+
+    def __init__(self, config: SiMLPeConfig, dim: int, observed: int, future: int, agents: int = 2):
+        super().__init__()
+        config.validate()
+        if future > observed:
+            raise KinpredError(f"simlpe predicts at most as many frames as it observes: future {future} > "
+                               f"observed {observed}")
+        self.config, self.dim, self.agents = config, dim, agents
+        self.observed, self.future = observed, future
+        features = agents * dim
+        self.register_buffer("dct", dct_matrix(observed), persistent=False)   # (O, O), orthogonal
+        self.register_buffer("plain_mask", plain_mask(observed + future, observed, agents), persistent=False)
+        self.fc_in = nn.Linear(features, features)
+        self.blocks = nn.Sequential(*(MLPBlock(features, observed) for _ in range(config.blocks)))
+        self.fc_out = nn.Linear(features, features)
+        nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
+        nn.init.zeros_(self.fc_out.bias)
+
+    def _check(self, window: torch.Tensor, observed_mask: torch.Tensor) -> None:
+        check_window(window, observed_mask, self.agents, self.dim)
+        if window.shape[1] != self.observed + self.future or not bool((observed_mask == self.plain_mask).all()):
+            raise KinpredError(f"simlpe supports only the plain setting: {self.observed} observed frames of "
+                               f"every agent in a {self.observed + self.future}-frame window")
+
+    def forecast(self, history: torch.Tensor) -> torch.Tensor:
+        """(B, F, A, D) future from the observed history (B, O, A, D)."""
+        b = history.shape[0]
+        x = history.flatten(2)                                                # (B, O, S)
+        if self.config.dct:
+            x = self.dct @ x
+        x = self.fc_in(x).transpose(1, 2)                                     # (B, S, O)
+        x = self.fc_out(self.blocks(x).transpose(1, 2))                       # (B, O, S)
+        if self.config.dct:
+            x = self.dct.T @ x
+        x = x[:, :self.future]
+        if self.config.residual:
+            x = x + history[:, -1:].flatten(2)
+        return x.view(b, self.future, self.agents, self.dim)
+
+    def _window(self, window: torch.Tensor) -> torch.Tensor:
+        history = window[:, :self.observed]
+        return torch.cat([history, self.forecast(history)], dim=1)
+
+    def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
+        self._check(window, observed_mask)
+        estimate = self._window(window)
+        future, target = estimate[:, self.observed:], window[:, self.observed:]
+        losses = {"prediction": ((future - target) ** 2).mean()}
+        if self.config.velocity:
+            # the velocity includes the step from the last observed frame into the first predicted one
+            losses["velocity"] = velocity_loss(estimate[:, self.observed - 1:], window[:, self.observed - 1:],
+                                               time_dim=-3)
+        return StepOutput(losses=losses, estimate=estimate)
+
+    @torch.no_grad()
+    def predict(self, window: torch.Tensor, observed_mask: torch.Tensor, samples: int = 1,
+                steps: int | None = None, sampler: str = "ddim") -> torch.Tensor:
+        self._check(window, observed_mask)
+        prediction = copy_observed(self._window(window), window, observed_mask)
+        return prediction[:, None].expand(-1, samples, -1, -1, -1)
