@@ -245,6 +245,9 @@ def test_normalizer_standardizes_per_agent_and_feature_and_round_trips_through_s
     normalized = normalizer.normalize(features).numpy().reshape(-1, 2, 7)
     np.testing.assert_allclose(normalized.mean(0), 0.0, atol=1e-9)
     np.testing.assert_allclose(normalized.std(0)[expected_std > 1e-3], 1.0, atol=1e-9)
+    batched = Normalizer.fit((features[:20], features[20:]), min_std=1e-3)
+    torch.testing.assert_close(batched.mean, normalizer.mean)
+    torch.testing.assert_close(batched.std, normalizer.std)
     restored = Normalizer.from_state_dict(normalizer.state_dict())
     torch.testing.assert_close(restored.denormalize(normalizer.normalize(features)), features)
     with pytest.raises(KinpredError, match="NaN"):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import torch
 
 from kinpred.errors import KinpredError
@@ -25,16 +27,32 @@ class Normalizer:
         self.std = std
 
     @classmethod
-    def fit(cls, features: torch.Tensor, min_std: float = DEFAULT_MIN_STD) -> "Normalizer":
-        """Statistics over windows and frames of training features (N, T, A, D), computed in float64."""
-        if features.dim() != 4 or features.shape[0] * features.shape[1] == 0:
-            raise KinpredError(f"normalizer needs non-empty features (N, T, A, D), got {tuple(features.shape)}")
-        if not bool(torch.isfinite(features).all()):
-            raise KinpredError("normalizer features contain NaN or infinite values")
-        flat = features.reshape(-1, *features.shape[2:]).double()
-        mean = flat.mean(0)
-        std = flat.std(0, unbiased=False).clamp_min(min_std)
-        return cls(mean.to(features.dtype), std.to(features.dtype))
+    def fit(cls, features: torch.Tensor | Iterable[torch.Tensor], min_std: float = DEFAULT_MIN_STD) -> "Normalizer":
+        """Statistics over windows and frames of training features (N, T, A, D).
+
+        ``features`` is one tensor or an iterable of batches (n, T, A, D), so a whole training split need not
+        be in memory at once; sums are accumulated in float64.
+        """
+        batches = [features] if isinstance(features, torch.Tensor) else features
+        count, total, total_sq, dtype = 0, None, None, None
+        for batch in batches:
+            if batch.dim() != 4:
+                raise KinpredError(f"normalizer needs features (N, T, A, D), got {tuple(batch.shape)}")
+            if not bool(torch.isfinite(batch).all()):
+                raise KinpredError("normalizer features contain NaN or infinite values")
+            flat = batch.reshape(-1, *batch.shape[2:]).double()
+            if total is None:
+                total, total_sq, dtype = flat.new_zeros(flat.shape[1:]), flat.new_zeros(flat.shape[1:]), batch.dtype
+            elif flat.shape[1:] != total.shape:
+                raise KinpredError(f"normalizer batches differ in shape: {tuple(batch.shape[2:])} vs "
+                                   f"{tuple(total.shape)}")
+            count += flat.shape[0]
+            total, total_sq = total + flat.sum(0), total_sq + (flat ** 2).sum(0)
+        if count == 0:
+            raise KinpredError("normalizer needs at least one frame of training features")
+        mean = total / count
+        std = (total_sq / count - mean ** 2).clamp_min(0).sqrt().clamp_min(min_std)
+        return cls(mean.to(dtype), std.to(dtype))
 
     def normalize(self, features: torch.Tensor) -> torch.Tensor:
         """(..., A, D) -> normalized (..., A, D)."""
