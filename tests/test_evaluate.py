@@ -100,6 +100,58 @@ def test_cli_writes_the_json_row_and_rejects_bad_input(dataset, tmp_path, capsys
                  "--max-windows", "6"]) == 0
     row = json.loads(out.read_text())
     assert SCHEMA_KEYS <= set(row) and row["windows"] == 6 and row["split"] == "test"
+    capsys.readouterr()
     assert main(["evaluate", "--baseline", "zero_vel", "--data", str(tmp_path), "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "manifest" in error[0]
+
+
+def _write_plan(path, text: str):
+    path.write_text(text)
+    return path
+
+
+def test_plan_errors_name_the_file_and_the_problem(tmp_path):
+    from kinpred.errors import KinpredError
+    from kinpred.evaluation.experiment import load_plan
+
+    cases = {
+        'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncolour = 1\n': "unknown key entries[0].colour",
+        'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nconfig = "c.toml"\n': "exactly one of",
+        'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsplit = "train"\n': "split must be one of",
+        'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsamples = true\n': "wrong type",
+        'name = "x"\n[[entries]]\nname = "a"\nconfig = "missing.toml"\n': "not found",
+        'name = "x"\n': "no [[entries]]",
+    }
+    for number, (text, message) in enumerate(cases.items()):
+        plan = _write_plan(tmp_path / f"plan{number}.toml", text)
+        with pytest.raises(KinpredError) as error:
+            load_plan(plan)
+        assert message in str(error.value) and str(plan) in str(error.value)
+
+
+def test_experiment_of_baselines_writes_results_report_and_plots(dataset, tmp_path):
+    from kinpred.evaluation.experiment import load_plan, read_results, run_experiment
+
+    plan = _write_plan(tmp_path / "baselines.toml", """
+name = "baselines"
+max_eval_windows = 8
+animate = "Zero-Vel"
+[[entries]]
+name = "Zero-Vel"
+baseline = "zero_vel"
+paper = "Zero-Vel"
+[[entries]]
+name = "Const-Vel"
+baseline = "const_vel"
+paper = "Const-Vel"
+""")
+    report = run_experiment(load_plan(plan), dataset, tmp_path / "out", progress=False)
+    rows = read_results(tmp_path / "out" / "results.json")
+    assert [row["name"] for row in rows] == ["Zero-Vel", "Const-Vel"] and rows[0]["windows"] == 8
+    text = report.read_text()
+    # This run's figures and the paper's, each labeled; the paper's Zero-Vel CG average is 72.7 mm.
+    zero_vel = f"| Zero-Vel | this run, synthetic data | {rows[0]['mpjpe_mm']['CG']['85']:.1f} |"
+    assert zero_vel in text and "| Zero-Vel | paper, real HHI-Assist | 14.5 |" in text and "72.7" in text
+    for name in ("mpjpe_vs_horizon.png", "link_length_traces.png", "window.gif"):
+        assert (tmp_path / "out" / "plots" / name).stat().st_size > 1000 and f"plots/{name}" in text

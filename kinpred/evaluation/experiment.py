@@ -115,6 +115,8 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
     if "config" in values:
         config = Path(values["config"])
         values["config"] = config if config.is_absolute() else (path.parent / config).resolve()
+        if not values["config"].is_file():
+            raise KinpredError(f"{where}.config: run config {values['config']} not found", path=path)
     if values.get("baseline") not in (None, "zero_vel", "const_vel"):
         raise KinpredError(f"{where}.baseline must be zero_vel or const_vel, got {values['baseline']!r}", path=path)
     if values.get("split", "test") not in EVALUATION_SPLITS:

@@ -118,24 +118,27 @@ def animate_window(truth: dict[str, np.ndarray], prediction: dict[str, np.ndarra
     for agent in truth:
         lines[(agent, "shown")][0].set_label(agent)
     ax.legend(loc="upper left", fontsize=8)
-    heading = ax.set_title("")
+    heading = ax.set_title(" \n ")
+    # Blitting: the axes are drawn once; each frame restores them and draws only the bones and the title.
+    canvas.draw()
+    background = canvas.copy_from_bbox(figure.bbox)
     frames = []
     total = len(next(iter(truth.values())))
     for t in range(total):
+        canvas.restore_region(background)
         predicted = t >= observed
         for agent, positions in truth.items():
             shown = prediction[agent][t - observed] if predicted else positions[t]
             for kind, pose in (("truth", positions[t] if predicted else None), ("shown", shown)):
                 for line, (a, b) in zip(lines[(agent, kind)], bones):
-                    if pose is None:
-                        line.set_data_3d([], [], [])
-                    else:
+                    if pose is not None:
                         line.set_data_3d(pose[[a, b], 0], pose[[a, b], 2], pose[[a, b], 1])
+                        ax.draw_artist(line)
         seconds = (t - (observed - 1)) / fps
         phase = "predicted (solid) vs ground truth (dashed)" if predicted else "observed"
         heading.set_text(f"{title}\n{phase}, t = {seconds:+.2f} s")
-        canvas.draw()
-        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).convert(
-            "P", palette=Image.Palette.ADAPTIVE))
+        ax.draw_artist(heading)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).quantize(
+            colors=64, method=Image.Quantize.FASTOCTREE))
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     return Path(path)
