@@ -1,5 +1,6 @@
 """BVH reading and writing: hand-written files checked with scipy, round trips, the real mocapbank file."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -7,6 +8,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+from kinpred.cli import main
 from kinpred.errors import KinpredError
 from kinpred.skeleton import ForwardKinematics, Motion, Skeleton
 from kinpred.skeleton.bvh import UNITS, read_bvh, read_bvh_header, unit_scale, write_bvh
@@ -251,3 +253,17 @@ def test_real_fixture_round_trips_through_the_writer(fixture_motion, tmp_path):
     motion, _ = fixture_motion
     write_bvh(tmp_path / "copy.bvh", motion, unit="cm")
     assert_same_motion(read_bvh(tmp_path / "copy.bvh", unit="cm"), motion)
+
+
+def test_inspect_json_reports_the_fixture_in_meters(fixture_motion, capsys):
+    _, (names, parents, offsets_cm, table) = fixture_motion
+    assert main(["inspect", str(FIXTURE), "--unit", "cm", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["num_joints"], report["frames"], report["fps"]) == (19, 455, 30.0)
+    assert report["duration_s"] == pytest.approx(454 / 30)
+    assert [joint["name"] for joint in report["joints"]] == names
+    assert [joint["parent"] for joint in report["joints"]] == [None] + [names[p] for p in parents[1:]]
+    assert {joint["channel_order"] for joint in report["joints"]} == {"ZXY"}
+    lengths = [joint["link_length_m"] for joint in report["joints"][1:]]
+    np.testing.assert_allclose(lengths, np.linalg.norm(offsets_cm[1:], axis=1) / 100)
+    assert sum(joint["end_site_m"] is not None for joint in report["joints"]) == 5
