@@ -1,29 +1,144 @@
-"""``kinpred export``: robot-ready files.
+"""``kinpred export``: robot-ready files, from a recording or from a prediction.
 
 - ``kinpred export FILE.bvh --out DIR [--unit U]``: ``DIR/<stem>.urdf`` and ``DIR/<stem>.motion.csv``.
+- ``kinpred export --run RUN --data DIR --take TAKE [--at SECONDS] --out DIR``: predict the second after
+  ``--at`` from the second before it, and write per agent ``<stem>.urdf``, ``.motion.csv`` (observed and
+  predicted frames, column ``predicted``), ``.bvh`` and ``.json``. RUN is a run folder or a baseline name
+  (zero_vel, const_vel); TAKE is a take name, or ``PAIR/TAKE`` where names repeat across pairs.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from kinpred.errors import KinpredError
-from kinpred.export import export_motion
 from kinpred.skeleton.bvh import UNITS, read_bvh
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("export", help="export a BVH file (or a prediction) as URDF + motion CSV")
-    parser.add_argument("bvh", type=Path, nargs="?", help="a .bvh file to export")
+    parser = subparsers.add_parser("export", help="export a BVH file or a prediction as URDF joint trajectories")
+    parser.add_argument("bvh", type=Path, nargs="?", help="a .bvh file to export (or use --run)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--unit", default="m",
                         help=f"length unit of the BVH file's numbers: {', '.join(UNITS)} (default m)")
+    parser.add_argument("--run", help="a trained run folder, or zero_vel / const_vel, to export a prediction")
+    parser.add_argument("--data", type=Path, help="dataset folder (with --run)")
+    parser.add_argument("--take", help="take name, or PAIR/TAKE (with --run)")
+    parser.add_argument("--at", type=float, help="time (s) of the first predicted frame (default: mid-take)")
+    parser.add_argument("--max-joint-velocity", type=float, default=10.0,
+                        help="report joints faster than this, rad/s (default 10)")
+    parser.add_argument("--ik-iterations", type=int, default=200,
+                        help="L-BFGS iterations of the IK for position models (default 200)")
+    parser.add_argument("--device", default="cpu", help="torch device for the model (default cpu)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    if args.bvh is None:
-        raise KinpredError("give a BVH file to export")
+    prediction_args = {"--data": args.data, "--take": args.take, "--at": args.at}
+    if args.run is None:
+        given = [name for name, value in prediction_args.items() if value is not None]
+        if given:
+            raise KinpredError(f"{', '.join(given)} only go with --run")
+        if args.bvh is None:
+            raise KinpredError("give a BVH file to export, or --run RUN --data DIR --take TAKE")
+        return _export_bvh(args)
+    if args.bvh is not None:
+        raise KinpredError("give either a BVH file or --run, not both")
+    missing = [name for name in ("--data", "--take") if prediction_args[name] is None]
+    if missing:
+        raise KinpredError(f"--run needs {' and '.join(missing)}")
+    return _export_prediction(args)
+
+
+def _export_bvh(args) -> int:
+    from kinpred.export import export_motion
+
     urdf_path, csv_path = export_motion(read_bvh(args.bvh, unit=args.unit), args.out, args.bvh.stem)
     print(f"wrote {urdf_path} and {csv_path}")
     return 0
+
+
+def find_take(takes: list, name: str, data: Path):
+    """The take called ``name`` (or ``PAIR/NAME``) among ``takes``; KinpredError if none or several."""
+    pair, _, take_name = name.rpartition("/")
+    found = [t for t in takes if t.take == take_name and (not pair or t.pair == pair)]
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        close = ", ".join(sorted({f"{t.pair}/{t.take}" for t in takes if take_name.lower() in t.take.lower()})[:5])
+        raise KinpredError(f"no take {name!r}" + (f" (similar: {close})" if close else ""), path=data)
+    raise KinpredError(f"take {name!r} is in several pairs ({', '.join(t.pair for t in found)}); "
+                       "write PAIR/TAKE", path=data)
+
+
+def _export_prediction(args) -> int:
+    import torch
+
+    from kinpred.data import index_dataset, load_take
+    from kinpred.data.protocol import Protocol
+    from kinpred.export import AgentInfo, ExportConfig, IKConfig, export_prediction
+    from kinpred.skeleton.bvh import read_bvh_header
+    from kinpred.training import baseline_run, load_run
+    from kinpred.training.run import BASELINES
+
+    if args.ik_iterations < 1 or not args.max_joint_velocity > 0:
+        raise KinpredError("--ik-iterations and --max-joint-velocity must be positive")
+    take = find_take(index_dataset(args.data).takes, args.take, args.data)
+    predictor = (baseline_run(args.run, device=args.device) if args.run in BASELINES and not Path(args.run).is_dir()
+                 else load_run(args.run, args.device))
+    p = predictor.protocol
+    protocol = Protocol(take.fps, p.fps, p.observed, p.future, p.stride)
+    cg, cr = load_take(args.data, take, protocol)
+    frames = cg.positions.shape[0]
+    end = frames // 2 if args.at is None else round(args.at * protocol.fps)
+    if not protocol.observed <= end <= frames:
+        raise KinpredError(f"--at must be between {protocol.observed / protocol.fps:g} s and "
+                           f"{frames / protocol.fps:g} s for take {take.take!r}, got {end / protocol.fps:g}")
+    # The model reads only the observed frames; future frames past the take's end repeat its last one.
+    window = torch.clamp(torch.arange(end - protocol.observed, end + protocol.future), max=frames - 1)
+    observed = [state.frames(slice(end - protocol.observed, end)) for state in (cg, cr)]
+    batch = [_batched(state.frames(window)) for state in (cg, cr)]
+    futures = [_unbatched(state) for state in predictor.predict(*batch)]
+
+    subjects = take.pair.split("-") if take.pair.count("-") == 1 else [take.pair + "-cg", take.pair + "-cr"]
+    skeletons, infos = [], []
+    for role, subject, state, file in zip(("cg", "cr"), subjects, (cg, cr), (take.cg_file, take.cr_file)):
+        header_skeleton = read_bvh_header(args.data / file)[0]
+        skeletons.append(header_skeleton.with_offsets(state.offsets.double().numpy()))
+        infos.append(AgentInfo(subject, role, predictor.name, predictor.representation, protocol.fps,
+                               (end - protocol.observed) / protocol.fps, f"{take.pair}_{take.take}"))
+    config = ExportConfig(args.max_joint_velocity, IKConfig(iterations=args.ik_iterations))
+    exports = export_prediction(observed, futures, skeletons, infos, args.out, config)
+    failed = False
+    for export in exports:
+        sidecar = export.sidecar
+        fit = sidecar["ik"]
+        note = (f"IK residual mean {fit['residual_mm']['mean']:.2f} mm, max {fit['residual_mm']['max']:.2f} mm"
+                if fit else f"pinocchio replay error {sidecar['validation']['max_error_m']:.1e} m")
+        warnings = len(sidecar["velocity_warnings"])
+        print(f"{sidecar['role'].upper()} {sidecar['subject']}: {export.urdf.parent}/{export.urdf.stem}"
+              f".{{urdf,motion.csv,bvh,json}}; {note}; {warnings} joints over "
+              f"{args.max_joint_velocity:g} rad/s")
+        if not sidecar["validation"]["passed"]:
+            failed = True
+            print(f"kinpred export: validation failed for {export.json}: {sidecar['validation']}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _batched(state):
+    """(T, ...) -> (1, T, ...)."""
+    from kinpred.skeleton.skeleton import AgentState
+
+    add = lambda t: None if t is None else t[None]  # noqa: E731
+    return AgentState(add(state.positions), add(state.root_translation), add(state.local_rotations),
+                      add(state.offsets))
+
+
+def _unbatched(state):
+    """(1, F, ...) -> (F, ...)."""
+    from kinpred.skeleton.skeleton import AgentState
+
+    drop = lambda t: None if t is None else t[0]  # noqa: E731
+    return AgentState(drop(state.positions), drop(state.root_translation), drop(state.local_rotations),
+                      drop(state.offsets))

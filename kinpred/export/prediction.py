@@ -8,6 +8,7 @@ pinocchio (an FK independent of ours) and compared with the positions it stands 
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -190,5 +191,6 @@ def export_prediction(observed: tuple[AgentState, AgentState], predicted: tuple[
 
 
 def _safe(text: str) -> str:
-    """``text`` usable in a file name: spaces and brackets become underscores."""
-    return "".join(c if c.isalnum() or c in "-." else "_" for c in text).strip("_")
+    """``text`` usable in a file name: each run of characters other than letters, digits, '-' and '.'
+    becomes one underscore."""
+    return re.sub(r"[^\w.-]+|_+", "_", text).strip("_")

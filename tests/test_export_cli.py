@@ -1,0 +1,54 @@
+"""``kinpred export --run ... --data ... --take ...`` end to end on a tiny written take (Const-Vel baseline,
+a position model, so the export goes through IK), checked against scipy reference positions."""
+
+import json
+
+import numpy as np
+import pytest
+
+from data_builders import reference_positions, write_take
+from kinpred.cli import main
+from kinpred.export import replay_motion_csv
+
+TAKE = "ChairSideAssist_Take 1 [2023-07-26]"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    written = write_take(root, "AA-RM", "AA", "RM", "ChairSideAssist", 1, np.random.default_rng(0), frames=300)
+    return root, written
+
+
+def test_export_run_writes_four_files_per_agent_and_replays_the_observed_frames(dataset, tmp_path, capsys):
+    root, written = dataset
+    out = tmp_path / "export"
+    assert main(["export", "--run", "const_vel", "--data", str(root), "--take", f"AA-RM/{TAKE}", "--at", "1.5",
+                 "--out", str(out), "--ik-iterations", "30"]) == 0
+    stem = "AA-RM_ChairSideAssist_Take_1_2023-07-26"
+    for role, subject, person in (("cg", "AA", written[0]), ("cr", "RM", written[1])):
+        files = {suffix: out / f"{stem}_{role}_{subject}{suffix}" for suffix in (".urdf", ".motion.csv", ".bvh", ".json")}
+        assert all(path.is_file() for path in files.values())
+        sidecar = json.loads(files[".json"].read_text())
+        assert sidecar["fitted"] is True and sidecar["representation"] == "position" and sidecar["model"] == "const_vel"
+        assert sidecar["role"] == role and sidecar["subject"] == subject and sidecar["fps"] == 24.0
+        assert sidecar["observed_frames"] == 24 and sidecar["predicted_frames"] == 24
+        assert sidecar["start_time_s"] == pytest.approx(0.5) and sidecar["validation"]["passed"]
+        replayed = replay_motion_csv(files[".urdf"], files[".motion.csv"])
+        # Observed frames: 120 -> 24 fps is every 5th source frame; frames 0.5 s .. 1.5 s of the take.
+        reference = reference_positions(person)[60:180:5]
+        np.testing.assert_allclose(replayed[:24], reference, atol=1e-5, rtol=0)
+    assert "IK residual" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--run", "const_vel", "--take", TAKE], "--run needs --data"),
+    (["--run", "const_vel", "--data", "{root}", "--take", "No such take"], "no take"),
+    (["--run", "const_vel", "--data", "{root}", "--take", TAKE, "--at", "0.2"], "--at must be between"),
+    (["--take", TAKE], "only go with --run"),
+])
+def test_export_run_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, argv, message):
+    argv = [arg.replace("{root}", str(dataset[0])) for arg in argv]
+    assert main(["export", *argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
