@@ -52,3 +52,24 @@ def test_export_run_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys
     assert main(["export", *argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def test_export_run_of_an_angle_model_exports_its_rotations(dataset, tmp_path):
+    """A tiny rot6d IDD trained for two epochs (F's test helpers): no IK, pinocchio reproduces it."""
+    import dataclasses
+
+    from kinpred.training import RepresentationConfig
+    from kinpred.training.trainer import train_on_windows
+    from test_training import smooth_windows, tiny_config
+
+    windows = smooth_windows()
+    config = dataclasses.replace(tiny_config(epochs=1), representation=RepresentationConfig(name="rot6d"))
+    run_dir = train_on_windows(config, windows, windows, tmp_path / "run", device="cpu", progress=False)
+    out = tmp_path / "export"
+    assert main(["export", "--run", str(run_dir), "--data", str(dataset[0]), "--take", TAKE, "--out", str(out)]) == 0
+    sidecars = [json.loads(path.read_text()) for path in sorted(out.glob("*.json"))]
+    assert [s["role"] for s in sidecars] == ["cg", "cr"]
+    for sidecar in sidecars:
+        assert sidecar["fitted"] is False and sidecar["representation"] == "rot6d" and sidecar["model"] == "tiny"
+        assert sidecar["observed_frames"] == 6 and sidecar["predicted_frames"] == 6
+        assert sidecar["validation"]["passed"] and sidecar["validation"]["max_error_m"] <= 1e-5
