@@ -20,6 +20,8 @@ COMMAND_MODULES = (
     "index",
     "urdf",
     "export",
+    "train",
+    "predict",
     "bench",
     "evaluate",
     "experiment",

@@ -9,7 +9,8 @@ from __future__ import annotations
 import importlib
 
 # Modules providing ``register_bench(subparsers)``, one per benchmarked area.
-BENCH_MODULES = ("kinpred.skeleton.fk_bench",)
+BENCH_MODULES = ("kinpred.skeleton.fk_bench", "kinpred.cli.train", "kinpred.representations.bench",
+                 "kinpred.data.bench")
 
 
 def register(subparsers) -> None:

@@ -5,10 +5,15 @@ Under ``torchrun --nproc_per_node N -m kinpred train ...`` every process trains 
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
-from kinpred.training import load_config, train
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.training import load_config, load_run, train
+from kinpred.training.ddp import process_device
 
 
 def register(subparsers) -> None:
@@ -31,4 +36,73 @@ def run(args) -> int:
                     progress=not args.no_progress)
     if int(os.environ.get("RANK", "0")) == 0:
         print(f"trained {config.name}: {run_dir}")
+    return 0
+
+
+def register_bench(bench) -> None:
+    """``kinpred bench train`` and ``kinpred bench sample``."""
+    parser = bench.add_parser("train", help="training windows/s of a config (random windows, no dataset)")
+    parser.add_argument("--config", type=Path, required=True)
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--batch-size", type=int, help="windows per update (default: the config's)")
+    parser.add_argument("--updates", type=int, default=3, help="timed updates (median; default 3)")
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--json", action="store_true", help="print JSON (key windows_per_s)")
+    parser.set_defaults(func=run_bench_train)
+
+    parser = bench.add_parser("sample", help="batch-1 latency of one pair prediction (DDPM-50, DDIM-10, DDIM-5)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--config", type=Path, help="time a freshly initialized model of this config")
+    source.add_argument("--run", type=Path, help="time a trained run")
+    parser.add_argument("--steps", type=int, help="time DDIM with this many steps only")
+    parser.add_argument("--samples", type=int, default=1, help="samples per prediction (default 1)")
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--json", action="store_true", help="print JSON (key latency_ms)")
+    parser.set_defaults(func=run_bench_sample)
+
+
+def _positive(value: int | None, name: str) -> None:
+    if value is not None and value < 1:
+        raise KinpredError(f"{name} must be at least 1, got {value}")
+
+
+def _set_threads(threads: int | None) -> None:
+    _positive(threads, "--threads")
+    if threads is not None:
+        torch.set_num_threads(threads)
+
+
+def run_bench_train(args) -> int:
+    from kinpred.training.bench import bench_train
+
+    _set_threads(args.threads)
+    _positive(args.batch_size, "--batch-size")
+    _positive(args.updates, "--updates")
+    result = bench_train(load_config(args.config), process_device(args.device), args.batch_size, args.updates)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{result['config']} ({result['model']}, {result['representation']}) on {result['device']} "
+              f"({result['threads']} threads): {result['windows_per_s']:.1f} windows/s "
+              f"(batch {result['batch_size']}, median of {result['updates']} updates)")
+    return 0
+
+
+def run_bench_sample(args) -> int:
+    from kinpred.training.bench import DEFAULT_SAMPLERS, bench_sample, untrained_run
+
+    _set_threads(args.threads)
+    _positive(args.steps, "--steps")
+    _positive(args.samples, "--samples")
+    device = process_device(args.device)
+    run = load_run(args.run, device) if args.run else untrained_run(load_config(args.config), device)
+    samplers = DEFAULT_SAMPLERS if args.steps is None else (("ddim", args.steps),)
+    result = bench_sample(run, device, samplers, args.samples)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        timings = ", ".join(f"{name} {ms:.1f} ms" for name, ms in result["latency_ms"].items())
+        print(f"{result['run']} ({result['model']}, {result['representation']}) on {result['device']} "
+              f"({result['threads']} threads), batch 1, {result['samples']} sample(s): {timings}")
     return 0

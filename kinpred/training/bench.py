@@ -1,0 +1,125 @@
+"""Speed of training and of prediction, measured on random (but kinematically valid) windows.
+
+No dataset is needed: windows are random joint rotations, offsets and root paths of the right shapes,
+their positions by FK, so the codec, the model and the losses do exactly the work they do on real data.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import torch
+
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.hhi import HHI_PARENTS
+from kinpred.skeleton.rotations import rotvec_to_rotmat
+from kinpred.skeleton.skeleton import AgentState
+from kinpred.training.config import RunConfig
+from kinpred.training.run import Run, make_codec, window_masks
+from kinpred.training.trainer import _TrainingStep, batch_masks, window_losses
+
+# (sampler, steps) timed by default: the paper's DDPM-50 and the fast DDIM settings.
+DEFAULT_SAMPLERS = (("ddpm", 50), ("ddim", 10), ("ddim", 5))
+
+
+def random_states(batch: int, frames: int, generator: torch.Generator, parents=HHI_PARENTS) -> AgentState:
+    """A random agent (B, T, J, ...): rotations up to ~0.5 rad about random axes, offsets 5-20 cm, a root
+    walking at up to 1 m/s at 24 fps; positions by FK."""
+    joints = len(parents)
+    rotvecs = 0.3 * torch.randn(batch, frames, joints, 3, generator=generator)
+    rotations = rotvec_to_rotmat(rotvecs)
+    offsets = 0.05 + 0.15 * torch.rand(batch, joints, 3, generator=generator)
+    steps = torch.randn(batch, frames, 3, generator=generator) * torch.tensor([0.04, 0.0, 0.04])
+    translation = steps.cumsum(dim=1) + torch.tensor([0.0, 0.9, 0.0])
+    positions = ForwardKinematics(parents).positions(rotations, offsets[:, None], translation)
+    return AgentState(positions, translation, rotations, offsets)
+
+
+def untrained_run(config: RunConfig, device: torch.device, parents=HHI_PARENTS) -> Run:
+    """The run ``config`` describes, freshly initialized (identity normalization), for timing only."""
+    from kinpred.data.protocol import Protocol
+    from kinpred.models import build_model
+
+    data = config.data
+    protocol = Protocol(data.source_fps, data.fps, data.observed, data.future, data.stride)
+    codec = make_codec(config.representation.name, config.representation.projection, parents, data.observed)
+    model = build_model(config.model_name, config.model, codec.representation.dim,
+                        codec.representation.token_slices, data.observed, data.future).to(device)
+    return Run(config.name, model, codec, None, protocol, config, data.delay_frames, config.sample.sampler,
+               config.sample.steps, device)
+
+
+def bench_train(config: RunConfig, device: torch.device, batch_size: int | None = None, updates: int = 3,
+                seed: int = 0) -> dict:
+    """Training windows/s of ``config``: encode + model loss + joint-space losses + backward + clip + AdamW,
+    over ``updates`` timed updates after one warm-up update (data loading excluded)."""
+    from kinpred.representations import Normalizer
+
+    batch_size = batch_size or config.train.batch_size
+    run = untrained_run(config, device)
+    generator = torch.Generator().manual_seed(seed)
+    frames = config.data.observed + config.data.future
+    cg, cr = (random_states(batch_size, frames, generator).to(device) for _ in range(2))
+    with torch.no_grad():
+        normalizer = Normalizer.fit(run.codec.encode(cg, cr)[0])
+    masks = window_masks(frames, config.data.observed,
+                         config.data.delay_frames if config.data.delayed else None).to(device)
+    mask = batch_masks(masks, batch_size)
+    step_module = _TrainingStep(run.model).train()
+    optimizer = torch.optim.AdamW(run.model.parameters(), lr=config.train.lr,
+                                  weight_decay=config.train.weight_decay)
+
+    def update() -> None:
+        losses = window_losses(step_module, run.codec, normalizer, config.losses, cg, cr, mask,
+                               config.data.observed)
+        optimizer.zero_grad(set_to_none=True)
+        losses["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(run.model.parameters(), config.train.grad_clip)
+        optimizer.step()
+
+    update()
+    seconds = []
+    for _ in range(updates):
+        _synchronize(device)
+        started = time.perf_counter()
+        update()
+        _synchronize(device)
+        seconds.append(time.perf_counter() - started)
+    median = statistics.median(seconds)
+    return {"config": config.name, "model": config.model_name, "representation": config.representation.name,
+            "device": str(device), "threads": torch.get_num_threads(), "batch_size": batch_size,
+            "updates": updates, "seconds_per_update": median, "windows_per_s": batch_size / median}
+
+
+def bench_sample(run: Run, device: torch.device, samplers=DEFAULT_SAMPLERS, samples: int = 1,
+                 min_repeats: int = 3, min_seconds: float = 1.0, seed: int = 0) -> dict:
+    """Batch-1 latency (ms, median of repeats) of ``Run.predict`` for one pair: encode, normalize, sample,
+    aggregate, decode. Each (sampler, steps) runs once to warm up, then at least ``min_repeats`` times and
+    for at least ``min_seconds``. Deterministic models are timed once, under the key "direct"."""
+    generator = torch.Generator().manual_seed(seed)
+    frames = run.protocol.observed + run.protocol.future
+    cg, cr = (random_states(1, frames, generator).to(device) for _ in range(2))
+    settings = samplers if run.model.is_stochastic else ((None, None),)
+    latency = {}
+    for sampler, steps in settings:
+        def predict() -> None:
+            run.predict(cg, cr, samples=samples, steps=steps, sampler=sampler)
+
+        predict()
+        seconds: list[float] = []
+        while len(seconds) < min_repeats or sum(seconds) < min_seconds:
+            _synchronize(device)
+            started = time.perf_counter()
+            predict()
+            _synchronize(device)
+            seconds.append(time.perf_counter() - started)
+        latency["direct" if sampler is None else f"{sampler}-{steps}"] = 1000 * statistics.median(seconds)
+    return {"run": run.name, "model": run.config.model_name if run.config else run.name,
+            "representation": run.representation, "device": str(device), "threads": torch.get_num_threads(),
+            "samples": samples, "latency_ms": latency}
+
+
+def _synchronize(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
