@@ -35,18 +35,20 @@ class FkBenchResult:
     max_err_m: float
 
 
-def _best_seconds(call, repeats: int, device: torch.device) -> float:
-    """Best wall time of ``repeats`` calls after one warm-up call."""
-    best = float("inf")
+def _best_seconds(calls: dict, repeats: int, device: torch.device) -> dict[str, float]:
+    """Best wall time of each call over ``repeats`` rounds after one warm-up round. The calls take turns
+    within a round, so that all of them see the same load on a shared machine."""
+    best = {name: float("inf") for name in calls}
     for attempt in range(repeats + 1):
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        start = time.perf_counter()
-        call()
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        if attempt:
-            best = min(best, time.perf_counter() - start)
+        for name, call in calls.items():
+            if device.type == "cuda":
+                torch.cuda.synchronize(device)
+            start = time.perf_counter()
+            call()
+            if device.type == "cuda":
+                torch.cuda.synchronize(device)
+            if attempt:
+                best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -79,23 +81,21 @@ def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: in
         return chain.forward_kinematics(pk_angles)
 
     with torch.no_grad():
-        seconds = _best_seconds(ours, repeats, dev)
-        angles_seconds = _best_seconds(ours_from_angles, repeats, dev)
-        pk_seconds = _best_seconds(theirs, max(1, repeats // 2), dev)
+        seconds = _best_seconds({"ours": ours, "angles": ours_from_angles, "pk": theirs}, repeats, dev)
         links = theirs()
         local = torch.stack([links[name].get_matrix()[:, :3, 3] for name in skeleton.names], dim=1)
         root_position = root_translation + offsets[0]
         pk_positions = root_position[:, None] + (root_rotation[:, None] @ local[..., None])[..., 0]
         max_err = (ours() - pk_positions).norm(dim=-1).max().item()
-    return FkBenchResult(batch, str(dev), "float32", batch / seconds, batch / pk_seconds, batch / angles_seconds,
-                         pk_seconds / seconds, max_err)
+    return FkBenchResult(batch, str(dev), "float32", batch / seconds["ours"], batch / seconds["pk"],
+                         batch / seconds["angles"], seconds["pk"] / seconds["ours"], max_err)
 
 
 def register_bench(bench_subparsers) -> None:
     parser = bench_subparsers.add_parser("fk", help="poses/s of our FK vs pytorch-kinematics (HHI URDF)")
     parser.add_argument("--batch", type=int, default=12288, help="poses per call (default 12288 = 256 x 48)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    parser.add_argument("--repeats", type=int, default=5, help="timed calls of our FK (best is kept)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed rounds, best kept (default 5)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.set_defaults(func=_run)
 
