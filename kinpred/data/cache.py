@@ -54,7 +54,10 @@ class TakeCache:
 
     def content_hash(self, path: Path) -> str:
         """sha1 of ``path``'s bytes, from the memo when its size and modification time are unchanged."""
-        stat = path.stat()
+        try:
+            stat = path.stat()
+        except OSError as error:
+            raise KinpredError(f"cannot read: {error.strerror}", path=path) from None
         name = str(path.resolve())
         known = self._hashes.get(name)
         if known and known[0] == stat.st_size and known[1] == stat.st_mtime_ns:

@@ -108,14 +108,20 @@ class WindowSet:
         return f"WindowSet({len(self)} windows of {len(self.takes)} takes, {self.protocol})"
 
     def get(self, indices: torch.Tensor) -> tuple[AgentState, AgentState]:
-        """Windows ``indices`` (B,) -> (cg, cr), each positions (B, T, J, 3), root_translation (B, T, 3),
+        """Windows ``indices`` (B,) (a LongTensor or a list) -> (cg, cr), each positions (B, T, J, 3), root_translation (B, T, 3),
         local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame."""
         indices = torch.as_tensor(indices, dtype=torch.long)
         take = self.window_take[indices]
         first = self.take_first_frame[take] + self.window_start[indices]
-        frames = first[..., None] + torch.arange(self.protocol.window)
-        return tuple(AgentState(agent.positions[frames], agent.root_translation[frames],
-                                agent.local_rotations[frames], agent.offsets[take]) for agent in self.agents)
+        frames = (first[:, None] + torch.arange(self.protocol.window)).reshape(-1)
+        shape = (len(indices), self.protocol.window)
+
+        def gather(stacked: torch.Tensor) -> torch.Tensor:  # index_select: about 2x faster than [frames]
+            return stacked.index_select(0, frames).reshape(*shape, *stacked.shape[1:])
+
+        return tuple(AgentState(gather(agent.positions), gather(agent.root_translation),
+                                gather(agent.local_rotations), agent.offsets.index_select(0, take))
+                     for agent in self.agents)
 
 
 def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
@@ -137,7 +143,8 @@ def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
     # Filled in place, take by take: the full dataset is held once, never twice during concatenation.
     shapes = {"root_translation": (total, 3), "local_rotations": (total, joints, 3, 3),
               "positions": (total, joints, 3), "offsets": (len(takes), joints, 3)}
-    stacked = {role: {field: torch.empty(shape) for field, shape in shapes.items()} for role in ROLES}
+    stacked = {role: {field: torch.empty(shape, dtype=torch.float32) for field, shape in shapes.items()}
+               for role in ROLES}
     cache = _open_cache(root, cache_dir)
     try:
         for k, take in enumerate(tqdm(takes, desc=f"loading {split} takes", unit="take", disable=not progress)):
