@@ -192,7 +192,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
         "split": split,
         "samples": samples,
         "aggregate": aggregate,
-        "steps": steps,
+        "steps": (steps or run.default_steps) if run.model.is_stochastic else None,
         "delayed": delayed,
         "oracle": aggregate == "best",
         "windows": len(indices),

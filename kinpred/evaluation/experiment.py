@@ -297,11 +297,55 @@ def animated_window_index(windows, indices: torch.Tensor, seed: int, candidates:
     return int(chosen[int(motion.argmax())])
 
 
-def write_figures(results: PlanResults, plan: Plan, plots_dir: str | Path, progress: bool = True) -> dict[str, Path]:
-    """The report's pictures into ``plots_dir``: MPJPE against horizon (test split), the link-length
-    traces (the paper's Fig. 4) and a GIF of one test window predicted by ``plan.animate`` (default: the
-    first learned test entry). Returns caption -> file."""
+@dataclass
+class ExampleWindow:
+    """One test window predicted by one entry, for the GIF and the demo's export.
+
+    truth: (cg, cr) with (1, T, ...) frames; predicted: (cg, cr) futures with (1, F, ...) frames.
+    """
+
+    entry: PlanEntry
+    run: object
+    windows: object
+    index: int
+    truth: tuple
+    predicted: tuple
+
+    @property
+    def take(self):
+        return self.windows.takes[int(self.windows.window_take[self.index])]
+
+    @property
+    def start(self) -> int:
+        """The window's first frame in its take, at the protocol rate."""
+        return int(self.windows.window_start[self.index])
+
+
+def predict_example_window(results: PlanResults, plan: Plan) -> ExampleWindow | None:
+    """The prediction of ``plan.animate`` (default: the first learned plain test entry) on the test window
+    of :func:`animated_window_index`; None when the plan has no such entry."""
     from kinpred.evaluation.evaluate import predict_future
+
+    learned = [e for e in plan.entries if e.baseline is None and e.split == "test" and not e.delayed]
+    name = plan.animate or (learned[0].name if learned else None)
+    if name is None:
+        return None
+    entry = next(e for e in plan.entries if e.name == name)
+    windows = results.windows[entry.split]
+    index = animated_window_index(windows, evaluation_indices(len(windows), plan.max_eval_windows, plan.seed),
+                                  plan.seed)
+    cg, cr = windows.get(torch.tensor([index]))
+    with torch.random.fork_rng(), torch.no_grad():
+        torch.manual_seed(plan.seed)
+        aggregate = "mean" if entry.aggregate == "best" else entry.aggregate
+        predicted = predict_future(results.runs[name], cg, cr, entry.samples, aggregate, entry.steps, entry.delayed)
+    return ExampleWindow(entry, results.runs[name], windows, index, (cg, cr),
+                         tuple(state.to("cpu") for state in predicted))
+
+
+def write_figures(results: PlanResults, plots_dir: str | Path, example: ExampleWindow | None = None) -> dict[str, Path]:
+    """The report's pictures into ``plots_dir``: MPJPE against horizon (test split), the link-length
+    traces (the paper's Fig. 4) and, given an example window, its GIF. Returns caption -> file."""
     from kinpred.evaluation.plots import animate_window, plot_link_length_traces, plot_mpjpe_vs_horizon
     from kinpred.evaluation.report import is_main_row
 
@@ -316,28 +360,16 @@ def write_figures(results: PlanResults, plan: Plan, plots_dir: str | Path, progr
     if main_rows:
         images["Link-length variation over observed and predicted frames (cf. the paper's Fig. 4)"] = \
             plot_link_length_traces(main_rows, plots_dir / "link_length_traces.png")
-    learned = [e for e in plan.entries if e.baseline is None and e.split == "test" and not e.delayed]
-    name = plan.animate or (learned[0].name if learned else None)
-    if name is not None and "test" in results.windows:
-        entry = next(e for e in plan.entries if e.name == name)
-        windows = results.windows[entry.split]
-        index = animated_window_index(windows, evaluation_indices(len(windows), plan.max_eval_windows, plan.seed),
-                                      plan.seed)
-        cg, cr = windows.get(torch.tensor([index]))
-        with torch.random.fork_rng(), torch.no_grad():
-            torch.manual_seed(plan.seed)
-            aggregate = "mean" if entry.aggregate == "best" else entry.aggregate
-            predicted = predict_future(results.runs[name], cg, cr, entry.samples, aggregate, entry.steps,
-                                       entry.delayed)
-        truth = {"CG": cg.positions[0].numpy(), "CR": cr.positions[0].numpy()}
-        prediction = {"CG": predicted[0].positions[0].cpu().numpy(), "CR": predicted[1].positions[0].cpu().numpy()}
-        take = windows.takes[int(windows.window_take[index])]
-        start = int(windows.window_start[index])
-        caption = f"{name} on one test window ({take.pair} {take.maneuver} {take.take}, frame {start} at " \
-                  f"{windows.protocol.fps:g} fps)"
-        images[caption] = \
-            animate_window(truth, prediction, windows.protocol.observed, windows.skeleton_parents,
-                           windows.protocol.fps, plots_dir / "window.gif", title=f"{name} (synthetic data)")
+    if example is not None:
+        protocol = example.windows.protocol
+        truth = {agent: state.positions[0].numpy() for agent, state in zip(("CG", "CR"), example.truth)}
+        prediction = {agent: state.positions[0].numpy() for agent, state in zip(("CG", "CR"), example.predicted)}
+        take = example.take
+        caption = (f"{example.entry.name} on one test window ({take.pair} {take.maneuver} {take.take}, "
+                   f"frame {example.start} at {protocol.fps:g} fps)")
+        images[caption] = animate_window(truth, prediction, protocol.observed, example.windows.skeleton_parents,
+                                         protocol.fps, plots_dir / "window.gif",
+                                         title=f"{example.entry.name} (synthetic data)")
     return images
 
 
@@ -351,7 +383,7 @@ def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device
     started = time.perf_counter()
     out_dir = Path(out_dir)
     results = run_plan(plan, data_dir, out_dir, device, progress)
-    images = write_figures(results, plan, out_dir / "plots", progress)
+    images = write_figures(results, out_dir / "plots", predict_example_window(results, plan))
     facts = [f"Plan `{plan.path or plan.name}` on data `{data_dir}`; "
              f"evaluation windows: {', '.join(f'{s}: {len(w)}' for s, w in results.windows.items())}"
              + (f" (a random {plan.max_eval_windows} of each evaluated)" if plan.max_eval_windows else ""),

@@ -40,7 +40,7 @@ def _link(value) -> str:
     return f"{value:.1e}" if value < KEPT_LINK_MM * 10 else f"{value:.2f}"
 
 
-def _table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> str:
+def markdown_table(header: Sequence[str], lines: Sequence[Sequence[str]]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(line) + " |" for line in lines]
     return "\n".join(out)
@@ -102,7 +102,7 @@ def _mpjpe_table(pairs: Sequence[tuple[dict, dict | None]], keys: Sequence[str])
         cells = _paper_cells(figures, keys)
         if cells is not None:
             lines.append([row.get("paper") or row_label(row), paper.PAPER_LABEL] + cells)
-    return _table(header, lines)
+    return markdown_table(header, lines)
 
 
 def _table_iii(rows: Sequence[dict]) -> str:
@@ -133,7 +133,7 @@ def _table_iv(rows: Sequence[dict]) -> str:
             "Link-length columns in mm: |length at a predicted frame − length at the last observed frame| "
             "(the paper's definition), mean and std over windows, future frames and links; *vs calibrated*: "
             "the same against the subject's calibrated lengths (mean ± std). The paper states one link-length "
-            "figure for both agents.\n\n" + _table(header, lines))
+            "figure for both agents.\n\n" + markdown_table(header, lines))
 
 
 def _compared_section(title: str, intro: str, selected: Sequence[dict], rows: Sequence[dict],
@@ -153,9 +153,9 @@ def _settings_table(rows: Sequence[dict]) -> str:
               "delayed"]
     lines = [[row["name"], row["model"], row["representation"], row["split"], str(row["windows"]),
               str(row["samples"]), row["aggregate"] + (" (oracle)" if row.get("oracle") else ""),
-              "default" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
+              "–" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
              for row in rows]
-    return "## Settings of each row\n\n" + _table(header, lines)
+    return "## Settings of each row\n\n" + markdown_table(header, lines)
 
 
 def render_report(rows: Sequence[dict], title: str, description: str = "", images: dict[str, str] | None = None,

@@ -1,0 +1,166 @@
+"""The embedded demo (``kinpred demo``, what ``make demo`` runs): data, training, evaluation, export, report.
+
+1. generate the demo dataset (``kinpred.data.synth``, preset "demo") into ``<out>/data``;
+2. train CPU-scale IDD on positions, IDD on 6D rotations with the FK loss and siMLPe, and evaluate them
+   with Zero-Vel and Const-Vel (the plan ``configs/experiments/demo.toml``);
+3. draw the report's plots and a GIF of one test window;
+4. export that prediction (the plan's ``animate`` entry, the 6D model: an angle model exports its
+   rotations directly, no IK fit) as URDF + motion for both agents, replayed through pinocchio beside it;
+5. write ``<out>/report.md`` with the measured findings.
+
+Each stage reuses what an earlier demo left in ``<out>`` (the data, finished runs), so a second call is fast.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kinpred.errors import KinpredError
+from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
+from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
+from kinpred.skeleton import AgentState
+
+DEMO_PLAN = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "demo.toml"
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    """preset: the generator preset; epochs, max_train_windows: override the CPU configs' (None: theirs);
+    max_eval_windows: override the plan's evaluation subset (None: the plan's)."""
+
+    preset: str = "demo"
+    seed: int = 0
+    epochs: int | None = None
+    max_train_windows: int | None = None
+    max_eval_windows: int | None = None
+    device: str = "cpu"
+    plan: Path = DEMO_PLAN
+
+
+@dataclass(frozen=True)
+class DemoOutcome:
+    report: Path
+    findings: list[Finding]
+    elapsed_s: float
+
+
+def _stage(number: int, text: str, progress: bool) -> None:
+    if progress:
+        print(f"[demo {number}/5] {text}", flush=True)
+
+
+def demo_dataset(data_dir: Path, preset: str, seed: int, progress: bool) -> Path:
+    """The generated dataset at ``data_dir``, generated unless an earlier demo left one there."""
+    from kinpred.data.index import MANIFEST_NAME
+    from kinpred.data.synth import generate_dataset
+
+    if not (data_dir / MANIFEST_NAME).is_file():
+        generate_dataset(data_dir, preset, seed=seed, progress=progress)
+    return data_dir
+
+
+def _single(state: AgentState) -> AgentState:
+    """(1, ...) -> (...) for every tensor of the state."""
+    first = lambda t: None if t is None else t[0]  # noqa: E731
+    return AgentState(first(state.positions), first(state.root_translation), first(state.local_rotations),
+                      first(state.offsets))
+
+
+def export_example(example: ExampleWindow, data_dir: Path, export_dir: Path) -> list:
+    """Export the example window's observed and predicted frames per agent with
+    :func:`kinpred.export.export_prediction` (URDF + motion CSV + BVH + JSON, validated in pinocchio)."""
+    from kinpred.export import AgentInfo, export_prediction
+    from kinpred.skeleton.bvh import read_bvh_header
+
+    protocol, take = example.windows.protocol, example.take
+    observed = tuple(_single(state.frames(slice(0, protocol.observed))) for state in example.truth)
+    predicted = tuple(_single(state) for state in example.predicted)
+    subjects = take.pair.split("-") if take.pair.count("-") == 1 else ("cg", "cr")
+    skeletons, infos = [], []
+    for role, subject, state, file in zip(("cg", "cr"), subjects, observed, (take.cg_file, take.cr_file)):
+        # The file's skeleton (names, end sites) with the window's offsets, which are the subject's.
+        skeletons.append(read_bvh_header(data_dir / file)[0].with_offsets(state.offsets.double().numpy()))
+        infos.append(AgentInfo(subject, role, example.run.name, example.run.representation, protocol.fps,
+                               example.start / protocol.fps, f"{take.pair}_{take.take}"))
+    return export_prediction(observed, predicted, skeletons, infos, export_dir)
+
+
+def export_section(example: ExampleWindow, data_dir: Path, out_dir: Path) -> str:
+    """Export the example (:func:`export_example`) into ``<out>/export``, replay each agent's motion CSV
+    through pinocchio beside the prediction (a PNG each), and return the report's markdown section."""
+    from kinpred.export import plot_replay, replay_motion_csv
+
+    export_dir = out_dir / "export"
+    exports = export_example(example, data_dir, export_dir)
+    observed = example.windows.protocol.observed
+    link = lambda path: str(Path(path).relative_to(out_dir))  # noqa: E731
+    lines, pictures = [], []
+    for export, predicted in zip(exports, example.predicted):
+        sidecar = export.sidecar
+        replayed = replay_motion_csv(export.urdf, export.motion_csv)[observed:]
+        prediction = predicted.positions[0].numpy()
+        gap_mm = float(np.abs(replayed - prediction).max()) * 1000.0
+        picture = plot_replay(replayed, prediction, export_dir / f"replay_{sidecar['role']}.png",
+                              parents=example.windows.skeleton_parents,
+                              title=f"{sidecar['role'].upper()} {sidecar['subject']}: exported motion replayed in "
+                                    f"pinocchio vs the prediction (synthetic data)")
+        pictures.append(f"![{sidecar['role']} replay]({link(picture)})")
+        files = " · ".join(f"[{kind}]({link(path)})" for kind, path in (
+            ("URDF", export.urdf), ("motion CSV", export.motion_csv), ("BVH", export.bvh), ("JSON", export.json)))
+        lines.append([sidecar["role"].upper(), sidecar["subject"], files, "yes" if sidecar["fitted"] else "no",
+                      f"{gap_mm:.1e}", "passed" if sidecar["validation"]["passed"] else "**FAILED**",
+                      str(len(sidecar["velocity_warnings"]))])
+    take = example.take
+    header = ["agent", "subject", "files", "IK-fitted", "replay vs prediction, max (mm)", "validation",
+              "joints over the velocity limit"]
+    at_s = (example.start + observed) / example.windows.protocol.fps
+    return (f"## Export: a prediction as URDF joint trajectories\n\n{example.entry.name} "
+            f"({example.run.representation}) predicted the second after {at_s:.2f} s of take {take.pair} "
+            f"{take.take} ({take.maneuver}); both agents were exported with `kinpred.export.export_prediction` "
+            "(observed and predicted frames, column `predicted` = 1 for the latter). Each motion CSV, replayed "
+            "through pinocchio on its URDF, is drawn beside the prediction (predicted frames only).\n\n"
+            + markdown_table(header, lines) + "\n\n" + "\n\n".join(pictures))
+
+
+def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSettings(),
+             progress: bool = True) -> DemoOutcome:
+    """Run the five stages (module docstring) into ``out_dir``; returns the report and its findings."""
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    if not settings.plan.is_file():
+        raise KinpredError("the demo plan is missing (kinpred demo runs from a clone of the repository)",
+                           path=settings.plan)
+    plan = load_plan(settings.plan)
+    overrides = {key: value for key, value in (("epochs", settings.epochs),
+                                               ("max_train_windows", settings.max_train_windows),
+                                               ("max_eval_windows", settings.max_eval_windows)) if value is not None}
+    plan = dataclasses.replace(plan, seed=settings.seed, **overrides)
+    _stage(1, f"dataset: generating preset {settings.preset!r} into {out_dir / 'data'} (reused if present)",
+           progress)
+    data_dir = demo_dataset(out_dir / "data", settings.preset, settings.seed, progress)
+    generated_s = time.perf_counter() - started
+    _stage(2, "training (finished runs are reused) and evaluating", progress)
+    results = run_plan(plan, data_dir, out_dir, settings.device, progress)
+    _stage(3, "plots", progress)
+    example = predict_example_window(results, plan)
+    if example is None:
+        raise KinpredError("the demo plan has no learned test entry to export", path=settings.plan)
+    images = write_figures(results, out_dir / "plots", example)
+    _stage(4, f"exporting {example.entry.name}'s prediction of one test window as URDF + motion", progress)
+    exported = export_section(example, data_dir, out_dir)
+    _stage(5, "report", progress)
+    elapsed = time.perf_counter() - started
+    facts = [f"Data: preset `{settings.preset}` of `kinpred synth` (seed {settings.seed}) in `{data_dir}`, "
+             f"generated or reused in {generated_s:.0f} s. Synthetic, not HHI-Assist.",
+             "Evaluation windows: " + ", ".join(f"{split}: {len(w)}" for split, w in results.windows.items())
+             + (f" (a random {plan.max_eval_windows} evaluated)" if plan.max_eval_windows else ""),
+             f"The whole demo took {elapsed:.0f} s on this machine (device {settings.device})."]
+    report = write_report(out_dir / "report.md", results.rows, "kinpred demo", description=plan.description,
+                          facts=facts, extra_sections=[exported],
+                          images={caption: str(path.relative_to(out_dir)) for caption, path in images.items()})
+    return DemoOutcome(report, findings(results.rows), elapsed)
