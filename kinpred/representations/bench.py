@@ -49,24 +49,30 @@ def random_pair(windows: int, frames: int, generator: torch.Generator, device: t
 
 def bench_representations(windows: int = 256, frames: int = 48, observed: int = 24, device: str = "cpu",
                           repeats: int = 3, seed: int = 0) -> list[RepresentationBenchResult]:
-    """Time PairCodec encode and decode of ``windows`` pair windows for every representation and projection."""
+    """Time PairCodec encode and decode of ``windows`` pair windows for every representation and projection.
+
+    All calls take turns within each timing round, so the ratios between them are measured under one load.
+    """
     dev = torch.device(device)
     cg, cr = random_pair(windows, frames, torch.Generator().manual_seed(seed), dev)
-    results = []
-    for name in REPRESENTATIONS:
-        for projection in (("svd", "gram_schmidt") if name in ("rotmat", "rot6d") else ("svd",)):
-            codec = PairCodec(get_representation(name, projection=projection), observed)
-            with torch.no_grad():
-                features, transform = codec.encode(cg, cr)
-                encode_s = _best_seconds(lambda: codec.encode(cg, cr), repeats, dev)
-                decode_s = _best_seconds(lambda: codec.decode(features, cg.offsets, cr.offsets, transform), repeats, dev)
-                decoded = codec.decode(features, cg.offsets, cr.offsets, transform)
-            error = max((d.positions - s.positions).norm(dim=-1).max().item() for d, s in zip(decoded, (cg, cr)))
-            results.append(RepresentationBenchResult(
-                name, projection if codec.representation.is_angle else "-", codec.representation.dim,
-                frames * 2 * codec.representation.dim, windows, str(dev), windows / encode_s, windows / decode_s,
-                error))
-    return results
+    codecs = {(name, projection): PairCodec(get_representation(name, projection=projection), observed)
+              for name in REPRESENTATIONS
+              for projection in (("svd", "gram_schmidt") if name in ("rotmat", "rot6d") else ("svd",))}
+    calls, errors = {}, {}
+    with torch.no_grad():
+        for key, codec in codecs.items():
+            features, transform = codec.encode(cg, cr)
+            decoded = codec.decode(features, cg.offsets, cr.offsets, transform)
+            errors[key] = max((d.positions - s.positions).norm(dim=-1).max().item() for d, s in zip(decoded, (cg, cr)))
+            calls[(*key, "encode")] = lambda codec=codec: codec.encode(cg, cr)
+            calls[(*key, "decode")] = lambda codec=codec, f=features, t=transform: codec.decode(f, cg.offsets,
+                                                                                              cr.offsets, t)
+        seconds = _best_seconds(calls, repeats, dev)
+    return [RepresentationBenchResult(name, projection if codec.representation.is_angle else "-",
+                                      codec.representation.dim, frames * 2 * codec.representation.dim, windows,
+                                      str(dev), windows / seconds[(name, projection, "encode")],
+                                      windows / seconds[(name, projection, "decode")], errors[(name, projection)])
+            for (name, projection), codec in codecs.items()]
 
 
 def register_bench(bench_subparsers) -> None:

@@ -24,32 +24,36 @@ def check_projection(method: str) -> str:
     return method
 
 
-def _safe_normalize(vectors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Unit vectors (..., 3) and a (..., 1) bool flag for vectors too short to normalize (returned as is)."""
-    norm = torch.linalg.vector_norm(vectors, dim=-1, keepdim=True)
-    degenerate = norm < _DEGENERATE_NORM
-    return vectors / norm.clamp_min(_DEGENERATE_NORM), degenerate
+def _normalize(vectors: torch.Tensor) -> torch.Tensor:
+    """Unit vectors (..., 3); vectors shorter than the degenerate norm are divided by it (no NaN)."""
+    return vectors / torch.linalg.vector_norm(vectors, dim=-1, keepdim=True).clamp_min(_DEGENERATE_NORM)
+
+
+def _orthogonal_part(vectors: torch.Tensor, units: torch.Tensor) -> torch.Tensor:
+    """Components (..., 3) of ``vectors`` orthogonal to the unit vectors ``units`` (..., 3)."""
+    return vectors - (units * vectors).sum(-1, keepdim=True) * units
 
 
 def _gram_schmidt(matrices: torch.Tensor) -> torch.Tensor:
     """Gram–Schmidt on the first two columns of (..., 3, N) matrices -> rotations (..., 3, 3).
 
-    roma.special_gramschmidt does the maths for well-posed input; a zero first column or a second column
-    parallel to it has no unique answer, so a fixed fallback axis keeps the result a rotation there.
+    As roma.special_gramschmidt for well-posed input. A zero first column, or a second column (nearly)
+    parallel to it, has no unique answer: a fixed axis replaces it there, so the result stays a rotation.
     """
-    first, first_degenerate = _safe_normalize(matrices[..., :, 0])
-    x_axis = torch.zeros_like(first)
+    columns = matrices[..., :, 0], matrices[..., :, 1]
+    norms = [torch.linalg.vector_norm(c, dim=-1, keepdim=True) for c in columns]
+    x_axis = torch.zeros_like(columns[0])
     x_axis[..., 0] = 1.0
-    first = torch.where(first_degenerate, x_axis, first)
-    second = matrices[..., :, 1]
-    second = second - (first * second).sum(-1, keepdim=True) * first
-    second, second_degenerate = _safe_normalize(second)
-    # Fallback: the coordinate axis least aligned with the first column, made orthogonal to it.
+    first = torch.where(norms[0] < _DEGENERATE_NORM, x_axis, _normalize(columns[0]))
+    # Relative to its length, rounding leaves ~eps of a parallel second column: treat sqrt(eps) as parallel.
+    tolerance = torch.finfo(matrices.dtype).eps ** 0.5 * norms[1] + _DEGENERATE_NORM
+    parallel = torch.linalg.vector_norm(_orthogonal_part(columns[1], first), dim=-1, keepdim=True) < tolerance
+    # Fallback: the coordinate axis least aligned with the first column.
     axis = torch.nn.functional.one_hot(first.detach().abs().argmin(-1), 3).to(first.dtype)
-    fallback = axis - (first * axis).sum(-1, keepdim=True) * first
-    fallback = fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True)
-    second = torch.where(second_degenerate, fallback, second)
-    return roma.special_gramschmidt(torch.stack((first, second), dim=-1))
+    second = torch.where(parallel, axis, columns[1])
+    # Orthogonalizing twice keeps the result orthogonal to rounding even for nearly parallel columns.
+    second = _normalize(_orthogonal_part(_normalize(_orthogonal_part(second, first)), first))
+    return torch.stack((first, second, torch.linalg.cross(first, second, dim=-1)), dim=-1)
 
 
 def project_to_so3(matrices: torch.Tensor, method: str = "svd") -> torch.Tensor:
