@@ -54,14 +54,20 @@ def inspect_dataset(root: str | Path, protocol: Protocol = Protocol()) -> dict:
             "warnings": result.warnings}
 
 
+def _count(number: int, noun: str) -> str:
+    return f"{number} {noun}" + ("" if number == 1 else "s")
+
+
 def format_dataset_report(info: dict) -> str:
     """The dict of :func:`inspect_dataset` as text for a terminal."""
-    lines = [f"dataset {info['root']} (from {info['source']}): {info['takes']} takes, {len(info['pairs'])} pairs"]
+    lines = [f"dataset {info['root']} (from {info['source']}): {_count(info['takes'], 'take')}, "
+             f"{_count(len(info['pairs']), 'pair')}"]
     lines.append("pairs: " + ", ".join(f"{pair} ({count})" for pair, count in info["pairs"].items()))
     for task, entry in info["tasks"].items():
         duration = entry["duration_s"]
         maneuvers = ", ".join(f"{m} {n}" for m, n in entry["maneuvers"].items())
-        lines.append(f"task {task} {entry['name']}: {entry['takes']} takes, {entry['pairs']} pairs ({maneuvers}); "
+        lines.append(f"task {task} {entry['name']}: {_count(entry['takes'], 'take')}, {_count(entry['pairs'], 'pair')} "
+                     f"({maneuvers}); "
                      f"duration mean {duration['mean']:.1f} s, min {duration['min']:.1f} s, "
                      f"max {duration['max']:.1f} s")
     protocol = info["protocol"]
@@ -71,7 +77,7 @@ def format_dataset_report(info: dict) -> str:
         official = entry["windows_official_formula"]
         extra = "" if official is None else f" (official code's formula: {official})"
         short = entry["takes_shorter_than_a_window"]
-        extra += f", {short} takes shorter than one window" if short else ""
+        extra += f", {_count(short, 'take')} shorter than one window" if short else ""
         lines.append(f"  {split:<20} {entry['takes']:>5} takes {len(entry['pairs']):>3} pairs "
                      f"{entry['windows']:>8} windows{extra}")
     if info["unassigned"]["takes"]:
