@@ -60,6 +60,11 @@ class NoiseSchedule:
         ab = self.alpha_bar(t).view(-1, *[1] * (x_t.ndim - 1)).to(x_t.dtype)
         return (x_t - (1 - ab).sqrt() * eps) / ab.sqrt()
 
+    def eps_from_x0(self, x_t: torch.Tensor, t: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
+        """ε (B, ...) = (x_t - sqrt(ᾱ_t) x_0) / sqrt(1 - ᾱ_t)."""
+        ab = self.alpha_bar(t).view(-1, *[1] * (x_t.ndim - 1)).to(x_t.dtype)
+        return (x_t - ab.sqrt() * x0) / (1 - ab).sqrt()
+
     def timesteps(self, steps: int | None = None) -> list[int]:
         """The descending, evenly spaced sub-sequence of ``steps`` indices from T-1 down to 0."""
         steps = self.steps if steps is None else steps
@@ -71,7 +76,8 @@ class NoiseSchedule:
 
 
 def ddim_sample(eps_model: EpsModel, schedule: NoiseSchedule, x_T: torch.Tensor, steps: int | None = None,
-                eta: float = 0.0, generator: torch.Generator | None = None) -> torch.Tensor:
+                eta: float = 0.0, generator: torch.Generator | None = None,
+                clip_x0: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
     """Generalized DDIM (Song et al. 2021) from x_T (B, ...) ~ N(0, I) to an x_0 sample (B, ...).
 
     For each (t, s) on the sub-sequence (s = next index, -1 after 0):
@@ -79,6 +85,9 @@ def ddim_sample(eps_model: EpsModel, schedule: NoiseSchedule, x_T: torch.Tensor,
         σ = η sqrt((1 - ᾱ_s) / (1 - ᾱ_t) · (1 - ᾱ_t / ᾱ_s))
         x_s = sqrt(ᾱ_s) x̂_0 + sqrt(1 - ᾱ_s - σ²) ε̂ + σ z
     η = 0 is deterministic DDIM; η = 1 is DDPM's ancestral sampler (its posterior variance).
+    clip_x0: optional map applied to x̂_0, ε̂ then re-derived from it (guided-diffusion's clip_denoised). With
+    the cosine schedule ᾱ_{T-1} ≈ 1e-6, so x̂_0 at t = T-1 is ε̂'s error × 1000; clipping it to the data's range
+    keeps a not fully trained model from blowing up.
     """
     sequence = schedule.timesteps(steps)
     x = x_T
@@ -88,6 +97,9 @@ def ddim_sample(eps_model: EpsModel, schedule: NoiseSchedule, x_T: torch.Tensor,
         ab_t = schedule.alpha_bar(torch.tensor(t)).item()
         ab_s = schedule.alpha_bar(torch.tensor(s)).item()
         x0 = (x - math.sqrt(1 - ab_t) * eps) / math.sqrt(ab_t)
+        if clip_x0 is not None:
+            x0 = clip_x0(x0)
+            eps = (x - math.sqrt(ab_t) * x0) / math.sqrt(1 - ab_t)
         sigma = eta * math.sqrt((1 - ab_s) / (1 - ab_t) * (1 - ab_t / ab_s))
         x = math.sqrt(ab_s) * x0 + math.sqrt(max(1 - ab_s - sigma ** 2, 0.0)) * eps
         if sigma > 0:
@@ -96,9 +108,10 @@ def ddim_sample(eps_model: EpsModel, schedule: NoiseSchedule, x_T: torch.Tensor,
 
 
 def ddpm_sample(eps_model: EpsModel, schedule: NoiseSchedule, x_T: torch.Tensor, steps: int | None = None,
-                generator: torch.Generator | None = None) -> torch.Tensor:
+                generator: torch.Generator | None = None,
+                clip_x0: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
     """Ancestral DDPM sampling (Ho et al. 2020), on an evenly spaced sub-sequence when steps < T."""
-    return ddim_sample(eps_model, schedule, x_T, steps=steps, eta=1.0, generator=generator)
+    return ddim_sample(eps_model, schedule, x_T, steps=steps, eta=1.0, generator=generator, clip_x0=clip_x0)
 
 
 SAMPLERS = {"ddim": ddim_sample, "ddpm": ddpm_sample}

@@ -59,6 +59,7 @@ class IDDConfig:
     interaction: bool = True
     time_basis: str = "dct"
     dct_coefficients: int = 16
+    prediction: str = "eps"
     dropout: float = 0.1
 
     @classmethod
@@ -74,6 +75,8 @@ class IDDConfig:
             raise KinpredError(f"idd: time_basis must be 'frames' or 'dct', got {self.time_basis!r}")
         if self.time_basis == "dct" and not 1 <= self.dct_coefficients <= frames:
             raise KinpredError(f"idd: dct_coefficients must be in [1, {frames}], got {self.dct_coefficients}")
+        if self.prediction not in ("eps", "x0"):
+            raise KinpredError(f"idd: prediction must be 'eps' or 'x0', got {self.prediction!r}")
         if self.channels % self.heads:
             raise KinpredError(f"idd: channels ({self.channels}) must be a multiple of heads ({self.heads})")
         for name in ("blocks", "channels", "heads", "ff", "step_embedding", "frame_embedding",
@@ -256,6 +259,8 @@ class IDD(Predictor):
         if config.time_basis == "dct":
             self.register_buffer("dct", dct_matrix(frames, positions), persistent=False)  # (L, T)
         self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
+        # largest |x_0| per entry of the diffusion space seen in training: the sampler clips x̂_0 to it
+        self.register_buffer("x0_bound", torch.full((positions, agents, dim), -math.inf))
 
     def _prepare(self, window: torch.Tensor, observed_mask: torch.Tensor):
         """The denoiser's condition (B, L, A, D) and mask channel (B, L, A), and the held observation."""
@@ -268,10 +273,13 @@ class IDD(Predictor):
     def _dct(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("lt,btad->blad", self.dct, x)
 
-    def _eps(self, x_t, t, condition, side_mask, observed_mask):
-        if self.config.time_basis == "frames":
-            x_t = x_t * (~observed_mask)[..., None]
-        return self.denoiser(condition, x_t, side_mask, t)
+    def _denoise(self, x_t, t, condition, side_mask, observed_mask) -> tuple[torch.Tensor, torch.Tensor]:
+        """(ε̂, x̂_0) at step t (B,), whichever of the two the network predicts."""
+        noisy = x_t * (~observed_mask)[..., None] if self.config.time_basis == "frames" else x_t
+        out = self.denoiser(condition, noisy, side_mask, t)
+        if self.config.prediction == "eps":
+            return out, self.schedule.x0_from_eps(x_t, t, out)
+        return self.schedule.eps_from_x0(x_t, t, out), out
 
     def _to_window(self, z: torch.Tensor, window: torch.Tensor, observed_mask: torch.Tensor, held) -> torch.Tensor:
         """(B, T, A, D) window from a clean value z in the diffusion space, observed entries copied."""
@@ -284,16 +292,21 @@ class IDD(Predictor):
         check_window(window, observed_mask, self.agents, self.dim)
         condition, side_mask, held = self._prepare(window, observed_mask)
         x0 = window if held is None else self._dct(window - held)
+        with torch.no_grad():
+            self.x0_bound = torch.maximum(self.x0_bound, x0.abs().amax(dim=0))
         t = torch.randint(0, self.schedule.steps, (window.shape[0],), device=window.device)
         noise = torch.randn_like(x0)
         x_t = self.schedule.add_noise(x0, t, noise)
-        eps = self._eps(x_t, t, condition, side_mask, observed_mask)
+        eps, x0_hat = self._denoise(x_t, t, condition, side_mask, observed_mask)
         if held is None:
             loss_mask = (~observed_mask)[..., None].expand_as(x0)
         else:
             loss_mask = torch.ones_like(x0, dtype=torch.bool)
-        losses = {"diffusion": diffusion_mse(eps, noise, loss_mask)}
-        estimate = self._to_window(self.schedule.x0_from_eps(x_t, t, eps), window, observed_mask, held)
+        if self.config.prediction == "eps":
+            losses = {"diffusion": diffusion_mse(eps, noise, loss_mask)}
+        else:
+            losses = {"diffusion": diffusion_mse(x0_hat, x0, loss_mask)}
+        estimate = self._to_window(x0_hat, window, observed_mask, held)
         return StepOutput(losses=losses, estimate=estimate)
 
     @torch.no_grad()
@@ -312,6 +325,8 @@ class IDD(Predictor):
         condition, side_mask, held = self._prepare(window, observed_mask)
         shape = condition.shape
         x_T = torch.randn(shape, generator=generator, device=window.device, dtype=window.dtype)
-        z = SAMPLERS[sampler](lambda x, t: self._eps(x, t, condition, side_mask, observed_mask),
-                              self.schedule, x_T, steps=steps, generator=generator)
+        bound = torch.where(torch.isfinite(self.x0_bound), self.x0_bound, math.inf)   # untrained: no clip
+        z = SAMPLERS[sampler](lambda x, t: self._denoise(x, t, condition, side_mask, observed_mask)[0],
+                              self.schedule, x_T, steps=steps, generator=generator,
+                              clip_x0=lambda x0: x0.clamp(-bound, bound))
         return self._to_window(z, window, observed_mask, held).view(b, samples, *window.shape[1:])

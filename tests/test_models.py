@@ -1,0 +1,191 @@
+"""Models on normalized pair features: masks, baselines (hand-computed), IDD / TCD shapes and coupling,
+tiny overfit runs of IDD and siMLPe, and every learned model on every representation."""
+
+import pytest
+import torch
+
+from kinpred.errors import KinpredError
+from kinpred.models import (MODEL_CONFIGS, IDDConfig, SiMLPeConfig, build_model, delayed_masks, observed_mask)
+from kinpred.representations import get_representation
+
+O, F, A = 6, 6, 2
+T = O + F
+SLICES = (slice(0, 3), slice(3, 6), slice(6, 8))   # a root token of 3 features, then 3 and 2
+D = 8
+TINY = dict(blocks=1, channels=16, heads=2, ff=16, step_embedding=16, frame_embedding=16, feature_embedding=4,
+            dropout=0.0, dct_coefficients=6)
+
+
+def plain(batch, frames=T, observed=O):
+    return observed_mask(frames, observed, A).expand(batch, frames, A)
+
+
+def smooth_windows(count, frames=T, dim=D, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    t = torch.linspace(0, 1, frames).view(1, -1, 1, 1)
+    freq = torch.rand(count, 1, A, dim, generator=g) * 2 + 0.5
+    phase = torch.rand(count, 1, A, dim, generator=g) * 6.28
+    return torch.sin(freq * t * 3.14 + phase)
+
+
+def test_observed_and_delayed_masks_by_hand():
+    assert observed_mask(4, 2, 2).tolist() == [[True, True], [True, True], [False, False], [False, False]]
+    masks = delayed_masks(5, 2, 2, agents=2)
+    # target CG (0): CG observed frames 0-1, CR frames 0-3; target CR (1): the other way round
+    assert masks[0, :, 0].tolist() == [True, True, False, False, False]
+    assert masks[0, :, 1].tolist() == [True, True, True, True, False]
+    assert masks[1, :, 0].tolist() == [True, True, True, True, False]
+    assert masks[1, :, 1].tolist() == [True, True, False, False, False]
+    with pytest.raises(KinpredError):
+        delayed_masks(5, 2, 4)
+    with pytest.raises(KinpredError):
+        observed_mask(5, 0)
+
+
+def test_zero_and_constant_velocity_by_hand():
+    # one feature per agent; CG moves 1, 3, 6 (last step +3), CR 0, 0, 2 (last step +2)
+    window = torch.zeros(1, 5, 2, 1)
+    window[0, :3, 0, 0] = torch.tensor([1.0, 3.0, 6.0])
+    window[0, :3, 1, 0] = torch.tensor([0.0, 0.0, 2.0])
+    mask = observed_mask(5, 3).expand(1, 5, 2)
+    zero = build_model("zero_vel", None, 1, (slice(0, 1),), 3, 2).predict(window, mask, samples=2)
+    assert zero.shape == (1, 2, 5, 2, 1)
+    assert zero[0, 0, :, 0, 0].tolist() == [1, 3, 6, 6, 6]
+    assert zero[0, 1, :, 1, 0].tolist() == [0, 0, 2, 2, 2]
+    const = build_model("const_vel", None, 1, (slice(0, 1),), 3, 2).predict(window, mask)
+    assert const[0, 0, :, 0, 0].tolist() == [1, 3, 6, 9, 12]
+    assert const[0, 0, :, 1, 0].tolist() == [0, 0, 2, 4, 6]
+
+
+def test_baselines_follow_a_delayed_mask():
+    window = torch.arange(5.0).view(1, 5, 1, 1).expand(1, 5, 2, 1).clone()   # both agents: 0, 1, 2, 3, 4
+    mask = delayed_masks(5, 2, 2)[0:1]                                       # CR observed up to frame 3
+    zero = build_model("zero_vel", None, 1, (slice(0, 1),), 2, 3).predict(window, mask)
+    assert zero[0, 0, :, 0, 0].tolist() == [0, 1, 1, 1, 1]
+    assert zero[0, 0, :, 1, 0].tolist() == [0, 1, 2, 3, 3]
+    const = build_model("const_vel", None, 1, (slice(0, 1),), 2, 3).predict(window, mask)
+    assert const[0, 0, :, 0, 0].tolist() == [0, 1, 2, 3, 4]
+    with pytest.raises(KinpredError):
+        build_model("zero_vel", None, 1, (slice(0, 1),), 2, 3).training_step(window, mask)
+
+
+def test_build_model_rejects_unknown_names_and_wrong_configs():
+    with pytest.raises(KinpredError):
+        build_model("dstformer", None, D, SLICES, O, F)
+    with pytest.raises(KinpredError):
+        build_model("idd", SiMLPeConfig(), D, SLICES, O, F)
+    with pytest.raises(KinpredError):
+        build_model("idd", IDDConfig(tokens="pixel"), D, SLICES, O, F)
+    assert set(MODEL_CONFIGS) == {"idd", "simlpe", "zero_vel", "const_vel"}
+
+
+@pytest.mark.parametrize("tokens", ["scalar", "joint"])
+@pytest.mark.parametrize("interaction", [True, False])
+@pytest.mark.parametrize("time_basis", ["frames", "dct"])
+def test_idd_shapes_and_observed_entries(tokens, interaction, time_basis):
+    torch.manual_seed(0)
+    config = IDDConfig(tokens=tokens, interaction=interaction, time_basis=time_basis, **TINY)
+    model = build_model("idd", config, D, SLICES, O, F)
+    window = torch.randn(3, T, A, D)
+    mask = plain(3).clone()
+    mask[1] = delayed_masks(T, O, 3)[0]            # masks may differ per batch element
+    step = model.training_step(window, mask)
+    assert step.estimate.shape == window.shape and torch.isfinite(step.losses["diffusion"])
+    step.losses["diffusion"].backward()
+    assert torch.equal(step.estimate[mask], window[mask])
+    model.eval()
+    for sampler in ("ddim", "ddpm"):
+        prediction = model.predict(window, mask, samples=4, steps=3, sampler=sampler)
+        assert prediction.shape == (3, 4, T, A, D) and torch.isfinite(prediction).all()
+        assert torch.equal(prediction[:, 2][mask], window[mask])
+        assert (prediction[:, 0] - prediction[:, 1]).abs()[~mask].max() > 0   # samples differ
+
+
+def _cg_prediction(config, window, mask):
+    torch.manual_seed(0)
+    model = build_model("idd", config, D, SLICES, O, F).eval()
+    # a trained-like model: non-zero output projection (it starts at zero)
+    torch.nn.init.normal_(model.denoiser.output_projection.weight, std=0.1)
+    return model.predict(window, mask, steps=5, generator=torch.Generator().manual_seed(1))[:, :, :, 0]
+
+
+@pytest.mark.parametrize("time_basis", ["frames", "dct"])
+def test_tcd_ignores_the_partner_and_idd_does_not(time_basis):
+    window = torch.randn(2, T, A, D, generator=torch.Generator().manual_seed(2))
+    changed = window.clone()
+    changed[:, :O, 1] += 1.0                      # a different care receiver
+    mask = plain(2)
+    tcd = IDDConfig(interaction=False, time_basis=time_basis, **TINY)
+    torch.testing.assert_close(_cg_prediction(tcd, window, mask), _cg_prediction(tcd, changed, mask))
+    idd = IDDConfig(interaction=True, time_basis=time_basis, **TINY)
+    assert (_cg_prediction(idd, window, mask) - _cg_prediction(idd, changed, mask)).abs().max() > 1e-4
+
+
+def _train(model, window, mask, loss_names, steps, lr):
+    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+
+    def total():
+        return sum(model.training_step(window, mask).losses[name] for name in loss_names)
+
+    torch.manual_seed(123)
+    initial = total().item()
+    for _ in range(steps):
+        loss = total()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    torch.manual_seed(123)
+    return initial, total().item()
+
+
+@pytest.mark.parametrize("time_basis", ["dct", "frames"])
+def test_idd_overfits_a_handful_of_smooth_windows(time_basis):
+    torch.manual_seed(0)
+    windows, mask = smooth_windows(4), plain(4)
+    config = IDDConfig(blocks=2, channels=32, heads=4, ff=32, step_embedding=32, frame_embedding=32,
+                       feature_embedding=8, dropout=0.0, time_basis=time_basis, dct_coefficients=8,
+                       prediction="x0")
+    model = build_model("idd", config, D, SLICES, O, F)
+    initial, final = _train(model, windows, mask, ["diffusion"], steps=200, lr=3e-3)
+    assert final < 0.1 * initial
+    model.eval()
+    prediction = model.predict(windows, mask, steps=10, generator=torch.Generator().manual_seed(0))[:, 0]
+    error = ((prediction - windows)[:, O:] ** 2).mean()
+    zero_vel = ((windows[:, O - 1:O] - windows[:, O:]) ** 2).mean()
+    assert error < 0.1 * zero_vel
+
+
+def test_simlpe_starts_as_zero_velocity_and_overfits():
+    torch.manual_seed(0)
+    windows, mask = smooth_windows(4), plain(4)
+    model = build_model("simlpe", SiMLPeConfig(blocks=4), D, SLICES, O, F)
+    # zero-initialized output: the residual to the last observed frame is all there is
+    zero_vel = build_model("zero_vel", None, D, SLICES, O, F).predict(windows, mask)
+    torch.testing.assert_close(model.predict(windows, mask), zero_vel)
+    initial, final = _train(model, windows, mask, ["prediction", "velocity"], steps=300, lr=3e-3)
+    assert final < 0.1 * initial
+    error = ((model.predict(windows, mask)[:, 0] - windows)[:, O:] ** 2).mean()
+    assert error < 0.05 * ((zero_vel[:, 0] - windows)[:, O:] ** 2).mean()
+
+
+def test_simlpe_supports_only_the_plain_mask():
+    model = build_model("simlpe", SiMLPeConfig(blocks=2), D, SLICES, O, F)
+    window = torch.randn(1, T, A, D)
+    with pytest.raises(KinpredError):
+        model.training_step(window, delayed_masks(T, O, 2)[:1])
+    with pytest.raises(KinpredError):
+        build_model("simlpe", SiMLPeConfig(), D, SLICES, observed=4, future=6)
+
+
+@pytest.mark.parametrize("representation", ["position", "rotmat", "rot6d"])
+def test_every_learned_model_runs_on_every_representation(representation):
+    rep = get_representation(representation)
+    window = torch.randn(2, T, A, rep.dim)
+    mask = plain(2)
+    configs = {"idd": IDDConfig(**TINY), "simlpe": SiMLPeConfig(blocks=2)}
+    for name, config in configs.items():
+        model = build_model(name, config, rep.dim, rep.token_slices, O, F)
+        step = model.training_step(window, mask)
+        sum(step.losses.values()).backward()
+        assert step.estimate.shape == window.shape
+        assert model.eval().predict(window, mask, steps=2).shape == (2, 1, T, A, rep.dim)
