@@ -82,19 +82,23 @@ def register_bench(bench_subparsers) -> None:
     parser.add_argument("--frames", type=int, default=48, help="frames per window (default 48 = 24 + 24)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument("--repeats", type=int, default=3, help="timed calls (best is kept)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: torch's; 1 gives steadier figures on a shared machine)")
     parser.add_argument("--json", action="store_true", help="print JSON lines")
     parser.set_defaults(func=_run)
 
 
 def _run(args) -> int:
-    if args.windows < 1 or args.frames < 2 or args.repeats < 1:
-        raise KinpredError("--windows and --repeats must be positive and --frames at least 2")
+    if args.windows < 1 or args.frames < 2 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
+        raise KinpredError("--windows, --repeats and --threads must be positive and --frames at least 2")
     try:
         device = torch.device(args.device)
     except RuntimeError:
         raise KinpredError(f"unknown device {args.device!r}") from None
     if device.type == "cuda" and not torch.cuda.is_available():
         raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     results = bench_representations(args.windows, args.frames, args.frames // 2, args.device, args.repeats)
     for r in results:
         if args.json:
