@@ -1,9 +1,11 @@
 """``kinpred predict --run RUN --cg CG.bvh --cr CR.bvh --at SECONDS [--steps K] [--samples N] --out DIR``.
 
 Reads both BVH files (meters, as HHI-Assist's), resamples them to the run's protocol rate, observes the
-second before ``--at`` and predicts the next one. Writes ``DIR/cg.json`` and ``DIR/cr.json`` (positions,
-root translation and, for angle models, local rotations of the predicted frames) and, for angle models,
-``DIR/cg.bvh`` and ``DIR/cr.bvh`` (the predicted frames in the HHI-Assist conventions).
+second before ``--at`` and predicts the next one. Writes ``DIR/cg.bvh`` and ``DIR/cr.bvh`` (the predicted
+frames in the HHI-Assist conventions) and ``DIR/cg.json``, ``DIR/cr.json`` (positions, root translation
+and local rotations of the predicted frames). Position models predict no angles: their BVH comes from
+inverse kinematics (kinpred.export.fit_urdf_angles, warm-started from the last observed pose), and the JSON
+says so, with the fit's residual.
 """
 
 from __future__ import annotations
@@ -65,20 +67,33 @@ def observed_window(cg_path: Path, cr_path: Path, at: float, protocol) -> tuple[
     return windows, skeletons, end / protocol.fps
 
 
-def agent_json(state, role: str, source: Path, run, start_s: float, skeleton, bvh: str | None) -> dict:
+def predicted_rotations(future, observed, skeleton) -> tuple[torch.Tensor, dict | None]:
+    """(F, J, 3, 3) local rotations of one agent's predicted frames, and the IK fit's summary (None when
+    the model predicted rotations). future: (F, ...) predicted; observed: (O, ...) with rotations."""
+    from kinpred.export import fit_urdf_angles
+    from kinpred.skeleton.urdf import rotations_to_urdf_angles, urdf_angles_to_rotations
+
+    if future.local_rotations is not None:
+        return future.local_rotations.double(), None
+    last = observed.local_rotations[-1].double()
+    fit = fit_urdf_angles(future.positions, future.offsets, skeleton, last[0],
+                          rotations_to_urdf_angles(last, skeleton))
+    rotations = urdf_angles_to_rotations(fit.angles, fit.root_rotations, skeleton)
+    return rotations, {"method": "inverse kinematics (kinpred.export.fit_urdf_angles)",
+                       "residual_mm_mean": float(fit.residual_mm.mean()),
+                       "residual_mm_max": float(fit.residual_mm.max())}
+
+
+def agent_json(future, rotations: torch.Tensor, fit: dict | None, role: str, source: Path, run, start_s: float,
+               skeleton, bvh: str) -> dict:
     """The JSON sidecar of one agent's predicted frames (F frames from ``start_s``), meters."""
-    document = {
+    return {
         "role": role.upper(), "source": str(source), "run": run.name, "representation": run.representation,
-        "fps": run.protocol.fps, "start_s": start_s, "frames": int(state.positions.shape[-3]), "units": "m",
-        "joint_names": list(skeleton.names), "bvh": bvh,
-        "positions": state.positions[0].tolist(), "root_translation": state.root_translation[0].tolist(),
+        "fps": run.protocol.fps, "start_s": start_s, "frames": int(future.positions.shape[0]), "units": "m",
+        "joint_names": list(skeleton.names), "bvh": bvh, "fitted": fit is not None, "ik": fit,
+        "positions": future.positions.tolist(), "root_translation": future.root_translation.tolist(),
+        "local_rotations": rotations.tolist(),
     }
-    if state.local_rotations is not None:
-        document["local_rotations"] = state.local_rotations[0].tolist()
-    else:
-        document["note"] = ("position model: no BVH written; joint angles need inverse kinematics "
-                            "(kinpred export fits them)")
-    return document
 
 
 def run(args) -> int:
@@ -94,18 +109,25 @@ def run(args) -> int:
     (cg, cr), skeletons, start_s = observed_window(args.cg, args.cr, args.at, predictor.protocol)
     futures = predictor.predict(cg, cr, samples=args.samples, steps=args.steps)
     args.out.mkdir(parents=True, exist_ok=True)
-    for role, state, skeleton, source in zip(ROLES, futures, skeletons, (args.cg, args.cr)):
-        state = state.to("cpu")
-        bvh = None
-        if state.local_rotations is not None:
-            bvh = f"{role}.bvh"
-            motion = Motion(skeleton.with_offsets(state.offsets[0].double().numpy()),
-                            state.root_translation[0].double().numpy(),
-                            state.local_rotations[0].double().numpy(), predictor.protocol.fps)
-            write_bvh(args.out / bvh, motion)
-        document = agent_json(state, role, source, predictor, start_s, skeleton, bvh)
+    observed = predictor.protocol.observed
+    for role, future, window, skeleton, source in zip(ROLES, futures, (cg, cr), skeletons, (args.cg, args.cr)):
+        future, window = _first(future.to("cpu")), _first(window)
+        rotations, fit = predicted_rotations(future, window.frames(slice(0, observed)), skeleton)
+        bvh = f"{role}.bvh"
+        write_bvh(args.out / bvh, Motion(skeleton.with_offsets(future.offsets.double().numpy()),
+                                         future.root_translation.double().numpy(), rotations.numpy(),
+                                         predictor.protocol.fps))
+        document = agent_json(future, rotations, fit, role, source, predictor, start_s, skeleton, bvh)
         (args.out / f"{role}.json").write_text(json.dumps(document), encoding="utf-8")
     written = sorted(p.name for p in args.out.iterdir() if p.stem in ROLES)
     print(f"predicted {predictor.protocol.future} frames from {start_s:g} s: "
           + ", ".join(str(args.out / name) for name in written))
     return 0
+
+
+def _first(state):
+    """The first window of a batched state: (1, T, ...) -> (T, ...)."""
+    from kinpred.skeleton.skeleton import AgentState
+
+    rotations = None if state.local_rotations is None else state.local_rotations[0]
+    return AgentState(state.positions[0], state.root_translation[0], rotations, state.offsets[0])
