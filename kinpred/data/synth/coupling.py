@@ -128,9 +128,12 @@ def receiver_hands(style: str, receiver: Pose, caregiver: Pose, rest: np.ndarray
     return lerp(rest, hold, engage)
 
 
-def elbow_poles(pose: Pose, outward: float = 0.5) -> np.ndarray:
-    """(F, 2, 3) elbow directions: down, back and ``outward`` to each side, in the upper trunk's frame."""
-    local = np.array([[outward, -0.7, -0.5], [-outward, -0.7, -0.5]])
+def elbow_poles(pose: Pose, outward: float = 0.5, back: float = 0.5) -> np.ndarray:
+    """(F, 2, 3) elbow directions: down, ``back`` and ``outward`` to each side, in the upper trunk's frame.
+
+    A lying receiver needs ``back`` = 0, or its elbows would point into the mattress.
+    """
+    local = np.array([[outward, -0.7, -back], [-outward, -0.7, -back]])
     return normalize(np.einsum("fij,sj->fsi", pose.global_rotations[:, 2], local))
 
 

@@ -132,7 +132,7 @@ def take_file_names(spec: TakeSpec, date: str) -> tuple[str, str]:
     return f"{stem}_{cg}_50.bvh", f"{stem}_{cr}_50.bvh"
 
 
-def take_liveliness(rng: np.random.Generator, base: tasks.Liveliness = tasks.Liveliness()) -> tasks.Liveliness:
+def take_liveliness(rng: np.random.Generator, base: tasks.Liveliness) -> tasks.Liveliness:
     """Per-take variety of the movement amplitudes around ``base`` (about +-25%)."""
     scale = lambda: float(rng.lognormal(0.0, 0.25))  # noqa: E731
     return replace(base, spine_deg=base.spine_deg * scale(), head_deg=base.head_deg * scale(),
@@ -144,7 +144,7 @@ def generate_take(spec: TakeSpec, cg: Subject, cr: Subject, seed: int = 0,
                   fps: float = HHI_FPS) -> tuple[Motion, Motion]:
     """The (caregiver, receiver) motions of one take, at a random heading and place, with mocap noise."""
     rng = take_rng(seed, spec)
-    live = take_liveliness(rng)
+    live = (take_liveliness(rng, tasks.CAREGIVER), take_liveliness(rng, tasks.RECEIVER))
     family: dict[int, Callable] = {
         1: lambda: tasks.sit_to_stand(cg, cr, spec.maneuver.style, rng, fps, live),
         2: lambda: tasks.lay_to_sit(cg, cr, spec.maneuver.style, rng, fps, live),

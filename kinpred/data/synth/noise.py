@@ -17,7 +17,7 @@ from kinpred.data.synth.profiles import smooth_noise
 class MocapNoise:
     """Std of the jitter a marker-based solve adds: per joint angle (degrees) and root position (m)."""
 
-    angle_deg: float = 0.12
+    angle_deg: float = 0.04
     position_m: float = 0.0005
     timescale_s: float = 0.015
 

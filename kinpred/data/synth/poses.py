@@ -108,30 +108,34 @@ def two_bone_ik(root: np.ndarray, target: np.ndarray, upper: float, lower: float
     return middle, root + distance * along
 
 
-def aim_rotation(direction: np.ndarray, pole: np.ndarray, rest_direction: np.ndarray,
-                 rest_pole: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation taking ``rest_direction`` (3,) to ``direction`` (..., 3) and the rest pole's
-    component orthogonal to it to that of ``pole`` (..., 3)."""
+def aim_rotation(direction: np.ndarray, normal: np.ndarray, rest_direction: np.ndarray,
+                 rest_normal: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation taking ``rest_direction`` (3,) to ``direction`` (..., 3) and ``rest_normal`` (3,)
+    to ``normal`` (..., 3); each normal must be orthogonal to its direction (a limb's bending axis)."""
 
-    def frame(d, p):
-        d = normalize(d)
-        p = normalize(p - np.sum(p * d, axis=-1, keepdims=True) * d)
-        return np.stack([d, p, np.cross(d, p)], axis=-1)
+    def frame(d, n):
+        d, n = normalize(d), normalize(n)
+        return np.stack([d, np.cross(n, d), n], axis=-1)
 
-    rest = frame(rest_direction, rest_pole)
-    return frame(direction, pole) @ np.swapaxes(rest, -1, -2)
+    return frame(direction, normal) @ np.swapaxes(frame(rest_direction, rest_normal), -1, -2)
 
 
 def _solve_limb(pose: Pose, chain: tuple[str, str, str], target: np.ndarray, pole: np.ndarray,
                 rest_pole: np.ndarray) -> None:
-    """Set the local rotations of a limb's upper and lower joints in ``pose`` (in place, rotations only)."""
+    """Set the local rotations of a limb's upper and lower joints in ``pose`` (in place, rotations only).
+
+    Both bones turn about the same bending axis (the normal of the plane of target and pole), so the
+    middle joint (knee, elbow) is a hinge and its rotation is the bend alone.
+    """
     upper, lower, end = (J[name] for name in chain)
     offsets = pose.subject.offsets
     root = pose.positions[:, upper]
     middle, tip = two_bone_ik(root, target, float(np.linalg.norm(offsets[lower])),
                               float(np.linalg.norm(offsets[end])), pole)
-    upper_global = aim_rotation(middle - root, pole, offsets[lower], rest_pole)
-    lower_global = aim_rotation(tip - middle, pole, offsets[end], rest_pole)
+    normal = np.cross(tip - root, pole)
+    rest_normal = np.cross(offsets[lower], rest_pole)
+    upper_global = aim_rotation(middle - root, normal, offsets[lower], rest_normal)
+    lower_global = aim_rotation(tip - middle, normal, offsets[end], rest_normal)
     parent_global = pose.global_rotations[:, HHI_PARENTS[upper]]
     pose.local_rotations[:, upper] = np.swapaxes(parent_global, -1, -2) @ upper_global
     pose.local_rotations[:, lower] = np.swapaxes(upper_global, -1, -2) @ lower_global

@@ -31,13 +31,21 @@ BED_HEIGHT_M = 0.4572
 class Liveliness:
     """Amplitudes of the motion around the maneuver: idle sway, head and hand movement, scaled per take."""
 
-    spine_deg: float = 3.0
-    head_deg: float = 7.0
-    sway_m: float = 0.015
-    free_hand_m: float = 0.06
-    held_hand_m: float = 0.012
-    timescale_s: float = 0.8
+    spine_deg: float = 5.0
+    head_deg: float = 12.0
+    sway_m: float = 0.025
+    free_hand_m: float = 0.10
+    held_hand_m: float = 0.02
+    timescale_s: float = 0.45
     maneuver: float = 1.0       # scales the receiver's forward lean and the caregiver's pull
+
+
+# Caregivers move more than receivers around the maneuver (they adjust, look, shift their weight); the
+# amplitudes are calibrated so Zero-Vel / Const-Vel errors land near the paper's (see calibration.py).
+CAREGIVER = Liveliness(spine_deg=10.0, head_deg=13.0, sway_m=0.05, free_hand_m=0.2, held_hand_m=0.045)
+RECEIVER = Liveliness()
+# (caregiver, receiver) liveliness of a take.
+Roles = tuple[Liveliness, Liveliness]
 
 
 @dataclass(frozen=True)
@@ -175,25 +183,33 @@ def caregiver_body(cg: Subject, couple: Couple, feet: np.ndarray, foot_yaw: np.n
 
 
 def finish_arms(style: str, cg_body: Pose, cr_body: Pose, cr_rest: np.ndarray, couple: Couple, near_side: str,
-                rng: np.random.Generator, live: Liveliness, fps: float) -> tuple[Pose, Pose]:
+                rng: np.random.Generator, live: Roles, fps: float) -> tuple[Pose, Pose]:
     """Both agents' arms: the receiver's hands hold the caregiver, the caregiver's hands the receiver."""
     frames = len(couple.times)
+    cg_live, cr_live = live
     cr_wrists = receiver_hands(style, cr_body, cg_body, cr_rest, couple.engage, couple.contact_frame)
     held = couple.engage[:, None, None] if style not in ("full", "axilla") else 0.0
-    free = live.free_hand_m * (1.0 - held) + live.held_hand_m * held
-    cr_wrists = cr_wrists + free * smooth_noise(rng, frames, fps, (2, 3), live.timescale_s)
-    cr = with_arms(cr_body, cr_wrists, elbow_poles(cr_body))
+    free = cr_live.free_hand_m * (1.0 - held) + cr_live.held_hand_m * held
+    cr_wrists = cr_wrists + free * smooth_noise(rng, frames, fps, (2, 3), cr_live.timescale_s)
+    cr = with_arms(cr_body, above_floor(cr_wrists), elbow_poles(cr_body, outward=1.0, back=0.0))
     if style == "lever":
         points = np.stack([cr.positions[:, 8], cr.positions[:, 12]], axis=1)  # the receiver's wrists
     else:
         points = contact_points(style, cr, near_side)
     points = hands_to_nearest(points, shoulders(cg_body), couple.contact_frame)
     rest = resting_hands(cg_body, "sides")
-    wobble = smooth_noise(rng, frames, fps, (2, 3), live.timescale_s)
+    wobble = smooth_noise(rng, frames, fps, (2, 3), cg_live.timescale_s)
     reach = couple.reach[:, None, None]
-    cg_wrists = lerp(rest, points, couple.reach) + (live.free_hand_m * (1 - reach) + live.held_hand_m * reach) * wobble
+    cg_wrists = lerp(rest, points, couple.reach) + (cg_live.free_hand_m * (1 - reach) + cg_live.held_hand_m * reach) * wobble
     outward = 0.9 if style == "hug" else 0.5
-    return with_arms(cg_body, cg_wrists, elbow_poles(cg_body, outward)), cr
+    return with_arms(cg_body, above_floor(cg_wrists), elbow_poles(cg_body, outward)), cr
+
+
+def above_floor(wrists: np.ndarray, clearance: float = 0.05) -> np.ndarray:
+    """(F, 2, 3) wrist targets raised to at least ``clearance`` m above the floor."""
+    raised = wrists.copy()
+    raised[..., 1] = np.maximum(raised[..., 1], clearance)
+    return raised
 
 
 def lean_target(style: str, cr_body: Pose, near_side: str) -> np.ndarray:
@@ -220,7 +236,7 @@ def caregiver_steps(times: np.ndarray, progress: np.ndarray, feet0: np.ndarray, 
 # ----------------------------------------------------------------------------------------------- families
 
 def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
-                 live: Liveliness) -> tuple[Pose, Pose]:
+                 live: Roles) -> tuple[Pose, Pose]:
     """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
     tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=2.8)
     couple = couple_signals(tl, fps)
@@ -232,14 +248,14 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     cr_feet = np.array([[s * (0.052 * h + rng.uniform(0.01, 0.06)), cr.ankle_height, feet_z] for s in (1, -1)])
     seated = np.array([0.0, seat + 0.075 * h, 0.0])
     standing = np.array([0.0, cr.standing_pelvis_height(), feet_z - rng.uniform(0.0, 0.05)])
-    lean = np.deg2rad(rng.uniform(30.0, 50.0)) * live.maneuver
+    lean = np.deg2rad(rng.uniform(30.0, 50.0)) * live[1].maneuver
     flexion = (lean * smoothstep(p / 0.35) * (1.0 - smoothstep((p - 0.45) / 0.5))
                + np.deg2rad(rng.uniform(0.0, 10.0)) * (1.0 - p))
     pelvis = np.empty((len(times), 3))
     pelvis[:, 0] = 0.0
     pelvis[:, 1] = lerp(seated[1], standing[1], smoothstep((p - 0.33) / 0.62))
     pelvis[:, 2] = lerp(seated[2], standing[2], smoothstep((p - 0.2) / 0.75))
-    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), rng, live, fps)
+    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), rng, live[1], fps)
     near_side = "Right"
     if style == "side":
         center = np.array([-rng.uniform(0.45, 0.65), 0.0, rng.uniform(0.0, 0.3)])
@@ -253,7 +269,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
     cg_feet = caregiver_steps(times, p, feet0, shift, rng)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
-                                            np.deg2rad(15.0 if style == "lever" else 6.0), rng, live, fps))
+                                            np.deg2rad(15.0 if style == "lever" else 6.0), rng, live[0], fps))
     return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps)
 
 
@@ -269,7 +285,7 @@ def seated_receiver(cr: Subject, times: np.ndarray, pelvis: np.ndarray, flexion:
 
 
 def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
-               live: Liveliness) -> tuple[Pose, Pose]:
+               live: Roles) -> tuple[Pose, Pose]:
     """Task 2: the receiver sits up from lying on a bed (45.72 cm) to sitting on its edge; full assist,
     side assist or front (hug)."""
     tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=5.5)
@@ -281,7 +297,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     sit_up = smoothstep(p / 0.75)
     pitch = np.deg2rad(-90.0) * (1.0 - sit_up) + np.deg2rad(rng.uniform(0.0, 10.0)) * sit_up
     yaw = np.deg2rad(90.0) * (1.0 - smoothstep((p - 0.15) / 0.8))
-    curl = np.deg2rad(rng.uniform(10.0, 25.0)) * live.maneuver * np.sin(np.pi * np.clip(p / 0.8, 0.0, 1.0))
+    curl = np.deg2rad(rng.uniform(10.0, 25.0)) * live[1].maneuver * np.sin(np.pi * np.clip(p / 0.8, 0.0, 1.0))
     pelvis = lerp(lying, sitting, smoothstep((p - 0.1) / 0.85))
     rotation = rot_y(yaw) @ rot_x(pitch)
     leg = 0.025 * h + 0.96 * cr.leg_length
@@ -289,14 +305,16 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     feet_lying = np.array([[lying[0] + leg, BED_HEIGHT_M + 0.05, lying[2] - s * spread] for s in (1, -1)])
     feet_z = rng.uniform(0.18, 0.28)
     feet_sitting = np.array([[sitting[0] + s * spread, cr.ankle_height, feet_z] for s in (1, -1)])
-    swing = smoothstep((p - 0.3) / 0.6)
-    feet = lerp(feet_lying, feet_sitting, swing)
-    feet[..., 1] += 0.25 * np.sin(np.pi * swing)[:, None]
+    # The feet first slide off the mattress at its height, then go down to the floor.
+    swing = smoothstep((p - 0.15) / 0.75)
+    feet = lerp(feet_lying, feet_sitting, smoothstep(swing / 0.7))
+    feet[..., 1] = lerp(feet_lying[:, 1], feet_sitting[:, 1], smoothstep((swing - 0.5) / 0.5))
     toe_out = np.deg2rad(rng.uniform(4.0, 15.0))
     foot_yaw = np.deg2rad(90.0) * (1.0 - swing)[:, None] + np.array([toe_out, -toe_out]) * swing[:, None]
     foot_rotation = rot_y(foot_yaw) @ rot_x(np.deg2rad(-80.0) * (1.0 - swing))[:, None]
-    knees = np.einsum("fij,sj->fsi", rotation, np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]]))
-    angles = spine_angles(curl, idle_spine(rng, frames, fps, live))
+    # Knees up while lying, forward and up once sitting.
+    knees = np.einsum("fij,sj->fsi", rotation, np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]])) + np.array([0, 0.8, 0])
+    angles = spine_angles(curl, idle_spine(rng, frames, fps, live[1]) * (0.2 + 0.8 * sit_up)[:, None, None])
     cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
     near_side = "Right"
     center = np.array([lying[0] - rng.uniform(0.0, 0.25), 0.0, rng.uniform(0.32, 0.45)])
@@ -306,36 +324,44 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
     cg_feet = caregiver_steps(times, p, feet0, shift, rng)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
-                                            np.deg2rad(10.0 if style == "hug" else 5.0), rng, live, fps))
+                                            np.deg2rad(10.0 if style == "hug" else 5.0), rng, live[0], fps))
     rest = resting_hands(cr_body, "chest" if style == "full" else "sides")
     return finish_arms(style, cg_body, cr_body, rest, couple, near_side, rng, live, fps)
 
 
 def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
-                 live: Liveliness) -> tuple[Pose, Pose]:
+                 live: Roles) -> tuple[Pose, Pose]:
     """Task 3: the receiver rises from lying on the floor to standing, the caregiver lifting from behind
     under the arms (full assist)."""
     tl = sample_timeline(rng, pull_s=7.0, before_s=1.5, after_s=3.0)
     couple = couple_signals(tl, fps)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
-    floor_pelvis = 0.055 * h
-    feet_z = rng.uniform(0.26, 0.34) * h / 1.69
-    lean = np.deg2rad(rng.uniform(25.0, 40.0)) * live.maneuver
+    floor_pelvis = 0.065 * h
+    feet_z = rng.uniform(0.36, 0.44) * h / 1.69
+    lean = np.deg2rad(rng.uniform(25.0, 40.0)) * live[1].maneuver
     sit_up = smoothstep(p / 0.45)
-    pitch = np.deg2rad(-90.0) * (1.0 - sit_up) + lean * sit_up * (1.0 - smoothstep((p - 0.7) / 0.3))
+    trunk_lean = lean * sit_up * (1.0 - smoothstep((p - 0.7) / 0.3))
+    # Sitting on the floor the lean is in the spine (the pelvis stays upright); rising, the pelvis tilts too.
+    pelvis_share = 0.15 + 0.3 * smoothstep((p - 0.5) / 0.2)
+    pitch = np.deg2rad(-90.0) * (1.0 - sit_up) + pelvis_share * trunk_lean
     pelvis = np.empty((frames, 3))
     pelvis[:, 0] = 0.0
-    pelvis[:, 2] = (feet_z - 0.03) * smoothstep((p - 0.5) / 0.25)
-    pelvis[:, 1] = lerp(floor_pelvis, cr.standing_pelvis_height(), smoothstep((p - 0.55) / 0.45))
+    rise = smoothstep((p - 0.5) / 0.5)
+    pelvis[:, 2] = (feet_z - 0.03) * rise
+    pelvis[:, 1] = lerp(floor_pelvis, cr.standing_pelvis_height(), rise)
     leg = 0.025 * h + 0.96 * cr.leg_length
     spread = 0.055 * h
     draw = smoothstep((p - 0.1) / 0.35)
     feet = lerp(np.array([[s * spread, 0.05, leg] for s in (1, -1)]),
                 np.array([[s * (spread + 0.03), cr.ankle_height, feet_z] for s in (1, -1)]), draw)
     foot_rotation = np.broadcast_to(rot_x(np.deg2rad(-80.0) * (1.0 - draw))[:, None], (frames, 2, 3, 3))
-    knees = np.einsum("fij,sj->fsi", rot_x(pitch), np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]]))
-    angles = spine_angles(0.3 * pitch.clip(0.0, None), idle_spine(rng, frames, fps, live))
+    # Knees forward and up: up while the legs lie along +Z or are drawn in, forward once standing.
+    knees = np.broadcast_to(np.array([[0.2, 0.6, 1.0], [-0.2, 0.6, 1.0]]), (frames, 2, 3))
+    # Lying, the head rests on the floor: little idle motion, chin slightly tucked.
+    idle = idle_spine(rng, frames, fps, live[1]) * (0.2 + 0.8 * sit_up)[:, None, None]
+    angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
+    angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
     body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
     cr_body = solve_body(cr, body)
     center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
@@ -343,33 +369,34 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
     cg_feet = caregiver_steps(times, p, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0,
-                                            rng, live, fps))
+                                            rng, live[0], fps))
     rest = resting_hands(cr_body, "sides")
     return finish_arms("axilla", cg_body, cr_body, rest, couple, "Right", rng, live, fps)
 
 
 def unconstrained(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
-                  live: Liveliness) -> tuple[Pose, Pose]:
+                  live: Roles) -> tuple[Pose, Pose]:
     """Task 4: both stand facing each other and move freely (sway, look around, gesture, step); no contact."""
     duration = rng.uniform(18.0, 35.0)
     times = np.arange(int(round(duration * fps)) + 1) / fps
     frames = len(times)
     distance = rng.uniform(0.8, 1.5)
     poses = []
-    for subject, center, facing_yaw in ((cg, np.array([0.0, 0.0, 0.0]), 0.0),
-                                        (cr, np.array([0.0, 0.0, distance]), np.pi)):
+    for subject, center, facing_yaw, agent_live in ((cg, np.array([0.0, 0.0, 0.0]), 0.0, live[0]),
+                                                    (cr, np.array([0.0, 0.0, distance]), np.pi, live[1])):
         feet0 = stance_feet(center, facing_yaw, rng.uniform(0.2, 0.35), rng.uniform(-0.1, 0.1), subject.ankle_height)
         feet = free_steps(times, feet0, rng)
         stance = feet.mean(axis=1)
         stance[:, 1] = subject.standing_pelvis_height()
         yaw = facing_yaw + np.deg2rad(20.0) * smooth_noise(rng, frames, fps, (), 3.0)
-        sway = live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.3, 1.0])
+        sway = agent_live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * agent_live.timescale_s) * np.array(
+            [1.0, 0.3, 1.0])
         flexion = np.deg2rad(8.0) * np.abs(smooth_noise(rng, frames, fps, (), 2.0))
         body = standing_body(subject, feet, np.full((frames, 2), facing_yaw), yaw, stance, flexion,
-                             idle_spine(rng, frames, fps, live, scale=1.5), sway)
+                             idle_spine(rng, frames, fps, agent_live), sway)
         pose = solve_body(subject, body)
-        wrists = resting_hands(pose, "sides") + 2.5 * live.free_hand_m * np.abs(
-            smooth_noise(rng, frames, fps, (2, 3), 1.2)) * np.array([0.3, 1.5, 1.0])
+        wrists = resting_hands(pose, "sides") + 1.5 * agent_live.free_hand_m * np.abs(
+            smooth_noise(rng, frames, fps, (2, 3), 1.2)) * np.array([0.3, 1.0, 1.0])
         poses.append(with_arms(pose, wrists, elbow_poles(pose)))
     return poses[0], poses[1]
 
