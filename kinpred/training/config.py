@@ -46,7 +46,7 @@ class DataConfig:
     val_split: Literal["train", "val", "test", "generalization_train", "generalization_test",
                        "pretrain"] = "val"
     max_train_windows: int | None = None
-    max_val_windows: int | None = 512
+    max_val_windows: int | None = None
 
     @property
     def delay_frames(self) -> int:
@@ -241,8 +241,13 @@ def load_config(path: str | Path) -> RunConfig:
 
 
 def config_to_dict(config: RunConfig) -> dict:
-    """The TOML document of ``config``: plain values, None fields left out (they load as their default)."""
+    """The TOML document of ``config``: plain values; None (TOML has no null) is written by leaving the
+    key out, so only fields whose default is None may be None."""
     def table(instance) -> dict:
+        for f in dataclasses.fields(instance):
+            if getattr(instance, f.name) is None and f.default is not None:
+                raise KinpredError(f"cannot save {type(instance).__name__}.{f.name} = None: its default is "
+                                   f"{f.default!r}")
         return {f.name: _plain(getattr(instance, f.name)) for f in dataclasses.fields(instance)
                 if getattr(instance, f.name) is not None}
 
