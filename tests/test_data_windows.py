@@ -10,6 +10,7 @@ from data_builders import reference_positions, write_person, write_take
 from scipy.spatial.transform import Rotation
 
 import kinpred.data.windows as windows_module
+from kinpred.data.bench import bench_windows
 from kinpred.data.index import index_dataset
 from kinpred.data.manifest import write_manifest
 from kinpred.data.protocol import Protocol
@@ -133,3 +134,11 @@ def test_a_take_recorded_at_another_rate_is_refused(dataset):
     root, _ = dataset
     with pytest.raises(KinpredError, match="source_fps=100"):
         load_windows(root, "train", Protocol(source_fps=100.0, fps=20.0), progress=False)
+
+
+def test_bench_reports_the_window_set_it_loaded(dataset):
+    root, _ = dataset
+    result = bench_windows(root, "train", batch_size=4, batches=1, progress=False)
+    # 60 + 50 frames at 24 fps, 2 takes; per frame and agent 3 + 21*9 + 21*3 floats, per take and agent 21*3.
+    assert (result.takes, result.frames, result.windows) == (2, 110, 6)
+    assert result.memory_mb * 2**20 == 2 * 4 * (110 * (3 + 189 + 63) + 2 * 63)
