@@ -107,7 +107,7 @@ def _manifest_takes(root: Path, collector: _Collector) -> None:
     if unlisted:
         collector.result.warnings.append(
             f"{len(unlisted)} BVH files are not in {MANIFEST_NAME} and were not indexed (first: {unlisted[0]}); "
-            f"add them to it or delete it to index from file names")
+            "add them to it, or index from the file names again (kinpred index --rebuild)")
 
 
 def _take_from_names(root: Path, folder: str, parsed: TakeFileName, files: dict[str, list[Path]],
