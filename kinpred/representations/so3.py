@@ -13,7 +13,7 @@ from kinpred.errors import KinpredError
 
 PROJECTIONS = ("svd", "gram_schmidt")
 
-# Below this norm a column is treated as degenerate (zero, or parallel to the previous one).
+# Below this norm a vector counts as zero (it has no direction to normalize).
 _DEGENERATE_NORM = 1e-8
 
 
