@@ -1,0 +1,65 @@
+"""DDP smoke test: two CPU processes on gloo train one epoch; gradients are synchronized, rank 0 writes."""
+
+from __future__ import annotations
+
+import csv
+import os
+import socket
+
+import torch
+import torch.distributed as dist
+import torch.multiprocessing as mp
+
+from kinpred.training import CHECKPOINT_NAME, load_checkpoint
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _worker(rank: int, world_size: int, port: int, out_dir: str) -> None:
+    import kinpred.models
+    from test_training import smooth_windows, tiny_config
+
+    from kinpred.training.trainer import train_on_windows
+
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank),
+                      WORLD_SIZE=str(world_size), LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    built = []
+    build_model = kinpred.models.build_model
+
+    def capture(*args, **kwargs):
+        built.append(build_model(*args, **kwargs))
+        return built[-1]
+
+    kinpred.models.build_model = capture
+    windows = smooth_windows()
+    try:
+        train_on_windows(tiny_config(epochs=1), windows, windows, out_dir, device="cpu", progress=False)
+        # Parameters only: DDP gives buffers (e.g. running statistics) rank 0's values by design.
+        weights = {name: p.detach() for name, p in built[0].named_parameters()}
+        torch.save(weights, os.path.join(out_dir, f"rank{rank}_weights.pt"))
+    finally:
+        dist.destroy_process_group()
+
+
+def test_two_gloo_processes_train_in_lockstep_and_only_rank_0_writes(tmp_path):
+    out_dir = tmp_path / "run"
+    out_dir.mkdir()
+    mp.spawn(_worker, args=(2, _free_port(), str(out_dir)), nprocs=2, join=True)
+    checkpoint = load_checkpoint(out_dir / CHECKPOINT_NAME)
+    # 30 windows, batch 8, two ranks of 15 windows each: 2 updates per epoch.
+    assert checkpoint["epoch"] == 1 and checkpoint["step"] == 2
+    with (out_dir / "log.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert len(rows) == 1 and "val_loss" in rows[0]
+    ranks = [torch.load(out_dir / f"rank{r}_weights.pt", weights_only=True) for r in range(2)]
+    # Each rank saw other windows and other noise: only averaged gradients keep the weights equal.
+    assert ranks[0].keys() == ranks[1].keys() and len(ranks[0]) > 0
+    for name, value in ranks[0].items():
+        assert torch.equal(ranks[1][name], value) and torch.equal(checkpoint["model"][name], value), name
+    assert sorted(p.name for p in out_dir.iterdir()) == ["checkpoint.pt", "config.toml", "log.csv",
+                                                         "rank0_weights.pt", "rank1_weights.pt"]
