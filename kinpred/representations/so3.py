@@ -40,7 +40,8 @@ def _gram_schmidt(matrices: torch.Tensor) -> torch.Tensor:
     As roma.special_gramschmidt for well-posed input. A zero first column, or a second column (nearly)
     parallel to it, has no unique answer: a fixed axis replaces it there, so the result stays a rotation.
     """
-    columns = matrices[..., :, 0], matrices[..., :, 1]
+    # Contiguous copies: reductions over a strided size-3 dim are many times slower on a CPU.
+    columns = matrices[..., :, 0].contiguous(), matrices[..., :, 1].contiguous()
     norms = [torch.linalg.vector_norm(c, dim=-1, keepdim=True) for c in columns]
     x_axis = torch.zeros_like(columns[0])
     x_axis[..., 0] = 1.0
@@ -48,9 +49,12 @@ def _gram_schmidt(matrices: torch.Tensor) -> torch.Tensor:
     # Relative to its length, rounding leaves ~eps of a parallel second column: treat sqrt(eps) as parallel.
     tolerance = torch.finfo(matrices.dtype).eps ** 0.5 * norms[1] + _DEGENERATE_NORM
     parallel = torch.linalg.vector_norm(_orthogonal_part(columns[1], first), dim=-1, keepdim=True) < tolerance
-    # Fallback: the coordinate axis least aligned with the first column.
-    axis = torch.nn.functional.one_hot(first.detach().abs().argmin(-1), 3).to(first.dtype)
-    second = torch.where(parallel, axis, columns[1])
+    # Fallback: first × e_x, or first × e_y where first is close to e_x (both at least 0.43 long).
+    zero = torch.zeros_like(first[..., 0])
+    cross_x = torch.stack((zero, first[..., 2], -first[..., 1]), dim=-1)
+    cross_y = torch.stack((-first[..., 2], zero, first[..., 0]), dim=-1)
+    fallback = torch.where(first[..., :1].abs() < 0.9, cross_x, cross_y)
+    second = torch.where(parallel, fallback, columns[1])
     # Orthogonalizing twice keeps the result orthogonal to rounding even for nearly parallel columns.
     second = _normalize(_orthogonal_part(_normalize(_orthogonal_part(second, first)), first))
     return torch.stack((first, second, torch.linalg.cross(first, second, dim=-1)), dim=-1)
