@@ -1,0 +1,184 @@
+"""The synthetic generator: files in HHI-Assist conventions, plausible bodies and motion, real coupling.
+
+The tiny preset is generated once into a temporary folder and read back with the BVH reader; every
+check below works on what the files say (independent of the generator's internals): scipy for joint
+angles, the file names parsed by kinpred.data.names, FK positions for floors, feet and contacts.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from kinpred.cli import main
+from kinpred.data.manifest import MANIFEST_COLUMNS, read_manifest
+from kinpred.data.names import parse_take_filename
+from kinpred.data.splits import OFFICIAL_SPLITS, SPLIT_NAMES, split_takes
+from kinpred.data.synth import generate_dataset
+from kinpred.data.synth.dataset import preset_specs, write_take
+from kinpred.skeleton.bvh import read_bvh
+from kinpred.skeleton.fk import ForwardKinematics
+from kinpred.skeleton.hhi import HHI_JOINT_NAMES, HHI_PARENTS, is_hhi_skeleton
+
+FPS = 120.0
+J = {name: index for index, name in enumerate(HHI_JOINT_NAMES)}
+# Largest rotation (degrees) of a joint relative to its parent that a healthy adult reaches, generous
+# (the rest pose is Motive's T-pose; shoulders, whose T-pose reference makes this meaningless, are left out).
+MAX_ROTATION_DEG = {"Spine": 60, "Spine1": 60, "Neck": 80, "Head": 80, "LeftShoulder": 5, "RightShoulder": 5,
+                    "LeftForeArm": 165, "RightForeArm": 165, "LeftHand": 5, "RightHand": 5,
+                    "LeftUpLeg": 165, "RightUpLeg": 165, "LeftLeg": 165, "RightLeg": 165,
+                    "LeftFoot": 80, "RightFoot": 80, "LeftToeBase": 5, "RightToeBase": 5}
+_FK = ForwardKinematics(HHI_PARENTS)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synth") / "tiny"
+    takes = generate_dataset(root, "tiny", seed=0, progress=False)
+    motions = {take.take + take.pair: (read_bvh(root / take.cg_file), read_bvh(root / take.cr_file))
+               for take in takes}
+    return root, takes, motions
+
+
+def positions(motion) -> np.ndarray:
+    """(F, 21, 3) joint positions of a read-back motion."""
+    return _FK.positions(torch.from_numpy(motion.local_rotations), torch.from_numpy(motion.skeleton.offsets),
+                         torch.from_numpy(motion.root_translation)).numpy()
+
+
+def test_names_folders_and_manifest_match_the_files(tiny):
+    root, takes, _ = tiny
+    with open(root / "manifest.csv", newline="") as file:
+        assert tuple(next(csv.reader(file))) == MANIFEST_COLUMNS
+    assert read_manifest(root / "manifest.csv") == takes
+    on_disk = {str(path.relative_to(root)) for path in root.rglob("*.bvh")}
+    assert on_disk == {take.cg_file for take in takes} | {take.cr_file for take in takes}
+    for take in takes:
+        for path, role in ((take.cg_file, "cg"), (take.cr_file, "cr")):
+            folder, name = path.split("/")
+            parsed = parse_take_filename(name)
+            assert parsed.role == role and parsed.pair == take.pair == folder
+            assert re.fullmatch(r".+_Take \d+ \[\d{4}-\d\d-\d\d\]_[A-Z]+_50\.bvh", name)
+            assert parsed.take_name == take.take
+
+
+def test_tiny_covers_every_split_and_tasks_1_to_4(tiny):
+    _, takes, _ = tiny
+    assert {take.task for take in takes} == {1, 2, 3, 4}
+    for split in SPLIT_NAMES:
+        assert split_takes(takes, split), split
+    assert {take.pair for take in split_takes(takes, "test")} <= set(OFFICIAL_SPLITS["test"])
+
+
+def test_files_are_120_fps_hhi_skeletons_with_equal_frames(tiny):
+    root, takes, motions = tiny
+    for take in takes:
+        cg, cr = motions[take.take + take.pair]
+        for motion in (cg, cr):
+            assert motion.fps == FPS and is_hhi_skeleton(motion.skeleton)
+            assert set(motion.skeleton.channel_orders) == {"ZXY"}
+            assert sorted(motion.skeleton.end_sites) == [J["Head"], J["LeftHand"], J["RightHand"],
+                                                         J["LeftToeBase"], J["RightToeBase"]]
+        assert cg.num_frames == cr.num_frames == take.frames
+        header = (root / take.cg_file).read_text().split("MOTION")[0]
+        assert "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" in header
+
+
+def test_a_subject_has_the_same_plausible_body_in_every_take(tiny):
+    _, takes, motions = tiny
+    bodies: dict[str, list] = {}
+    for take in takes:
+        cg, cr = take.pair.split("-")
+        for initials, motion in zip((cg, cr), motions[take.take + take.pair]):
+            bodies.setdefault(initials, []).append(motion.skeleton)
+    shared = [initials for initials, skeletons in bodies.items() if len(skeletons) > 1]
+    assert {"RM", "GR", "JW"} <= set(shared)  # RM is the receiver in AA-RM and the caregiver in RM-ED
+    for initials in shared:
+        np.testing.assert_allclose(bodies[initials][0].offsets, bodies[initials][1].offsets, atol=1e-9)
+    for skeleton in (s[0] for s in bodies.values()):
+        offsets = skeleton.offsets
+        # Standing height in the T-pose: toe-to-hip and hip-to-head-top chains (the head's End Site on top).
+        leg = -offsets[[J["LeftUpLeg"], J["LeftLeg"], J["LeftFoot"], J["LeftToeBase"]], 1].sum()
+        trunk = offsets[[J["Spine"], J["Spine1"], J["Neck"], J["Head"]], 1].sum() + skeleton.end_sites[J["Head"]][1]
+        assert 1.40 < leg + trunk < 2.05
+        assert np.linalg.norm(offsets[J["LeftLeg"]]) == pytest.approx(np.linalg.norm(offsets[J["RightLeg"]]), rel=0.03)
+
+
+def test_joint_rotations_stay_within_human_ranges(tiny):
+    _, takes, motions = tiny
+    for take in takes:
+        for motion in motions[take.take + take.pair]:
+            for name, limit in MAX_ROTATION_DEG.items():
+                angles = Rotation.from_matrix(motion.local_rotations[:, J[name]]).magnitude()
+                assert np.rad2deg(angles.max()) < limit, (take.take, name)
+            for knee in ("LeftLeg", "RightLeg"):
+                # The knee is a hinge that only flexes (shank backwards: positive rotation about X).
+                rotvec = Rotation.from_matrix(motion.local_rotations[:, J[knee]]).as_rotvec()
+                assert (rotvec[:, 0] > -np.deg2rad(5.0)).all()
+                assert (np.abs(rotvec[:, 1:]) < np.deg2rad(5.0) + 0.2 * np.abs(rotvec[:, :1])).all()
+
+
+def test_bodies_stay_above_the_floor_and_seated_feet_stay_planted(tiny):
+    _, takes, motions = tiny
+    for take in takes:
+        for motion in motions[take.take + take.pair]:
+            assert positions(motion)[..., 1].min() > 0.0, take.take
+        if take.task == 1:
+            receiver_ankles = positions(motions[take.take + take.pair][1])[:, [J["LeftFoot"], J["RightFoot"]]]
+            slide = np.linalg.norm((receiver_ankles - receiver_ankles[:1])[..., [0, 2]], axis=-1)
+            assert slide.max() < 0.02
+
+
+def contact_frame(caregiver: np.ndarray, receiver: np.ndarray, threshold: float = 0.2) -> int:
+    """First frame where both caregiver hands are within ``threshold`` m of the receiver's body
+    (its joints and link midpoints); -1 if never."""
+    parents = list(HHI_PARENTS[1:])
+    body = np.concatenate([receiver, 0.5 * (receiver[:, 1:] + receiver[:, parents])], axis=1)
+    hands = caregiver[:, [J["LeftHand"], J["RightHand"]]]
+    distance = np.linalg.norm(hands[:, :, None] - body[:, None], axis=-1).min(axis=-1).max(axis=-1)
+    touching = distance < threshold
+    return int(np.argmax(touching)) if touching.any() else -1
+
+
+def test_the_receiver_moves_only_after_the_caregivers_contact_plus_a_delay(tiny):
+    _, takes, motions = tiny
+    checked = 0
+    for take in takes:
+        if take.task not in (1, 2):
+            continue
+        cg, cr = (positions(m) for m in motions[take.take + take.pair])
+        contact = contact_frame(cg, cr)
+        # Sit-to-stand: the pelvis rises; lay-to-sit: the chest rises.
+        height = cr[:, J["Hips"] if take.task == 1 else J["Spine1"], 1]
+        rises = height > height[0] + (0.03 if take.task == 1 else 0.1)
+        assert contact > 0 and rises.any(), take.take
+        assert np.argmax(rises) >= contact + int(0.3 * FPS), take.take
+        checked += 1
+    assert checked == 5
+
+
+def test_same_seed_same_files_other_seed_other_files(tiny, tmp_path):
+    root, takes, _ = tiny
+    spec = preset_specs("tiny")[0]
+    again = write_take(tmp_path, spec, {}, seed=0)
+    assert again == takes[0]
+    assert (tmp_path / again.cg_file).read_bytes() == (root / takes[0].cg_file).read_bytes()
+    (tmp_path / "other").mkdir()
+    other = write_take(tmp_path / "other", spec, {}, seed=1)
+    assert (tmp_path / "other" / other.cg_file).read_bytes() != (root / takes[0].cg_file).read_bytes()
+
+
+def test_cli_rejects_a_bad_preset_and_an_unusable_folder(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["synth", "--out", str(blocker / "sub"), "--preset", "tiny", "--quiet"]) == 2
+    assert "cannot create the output folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["synth", "--out", str(tmp_path), "--preset", "huge"])
+    assert exit_info.value.code == 2
