@@ -15,10 +15,11 @@ import yourdfpy
 from scipy.spatial.transform import Rotation
 
 from kinpred.export import AgentInfo, ExportConfig, export_prediction, plot_replay, replay_motion_csv
-from kinpred.export.ik import IKConfig, fit_urdf_angles
-from kinpred.skeleton import AgentState
+from kinpred.export.ik import IKConfig, descendant_mask, fit_urdf_angles, position_jacobian, world_axes
+from kinpred.skeleton import AgentState, ForwardKinematics
 from kinpred.skeleton.bvh import read_bvh
-from kinpred.skeleton.urdf import urdf_joint_names, urdf_xml
+from kinpred.skeleton.rotations import rotvec_to_rotmat
+from kinpred.skeleton.urdf import urdf_angles_to_rotations, urdf_joint_names, urdf_xml
 from test_fk import reference_fk
 from test_fk_crosscheck import pinocchio_positions, random_hhi_skeleton
 
@@ -100,13 +101,14 @@ def test_angle_model_export_reproduces_the_prediction(tmp_path):
 
 def test_position_model_export_fits_ik_within_limits(tmp_path):
     skeletons, observed, predicted, infos, targets = make_pair(1, with_rotations=False)
-    config = ExportConfig(ik=IKConfig(iterations=100))
+    config = ExportConfig(ik=IKConfig())
     exports = export_prediction(observed, predicted, skeletons, infos, tmp_path, config)
     for export, skeleton, target in zip(exports, skeletons, targets):
-        sidecar, table = check_files(export, skeleton, target, 2e-3)
+        # The targets are reachable (FK of smooth angles): the fit must find them, to float32 precision.
+        sidecar, table = check_files(export, skeleton, target, 1e-5)
         assert sidecar["fitted"] is True and sidecar["validation"]["passed"]
         residual = np.array(sidecar["ik"]["residual_mm"]["per_frame_mm"])
-        assert residual.shape == (FUTURE,) and residual.max() < 1.0
+        assert residual.shape == (FUTURE,) and residual.max() < 1e-2
         assert np.abs(table[:, 8:-1]).max() <= np.pi + 1e-9
 
 
@@ -120,7 +122,7 @@ def test_ik_residual_reports_what_the_fit_cannot_explain():
     start = torch.from_numpy(Rotation.from_matrix(observed[0].local_rotations[-1].double().numpy()[1:])
                              .as_euler("ZXY").reshape(-1))
     fit = fit_urdf_angles(target, torch.from_numpy(skeleton.offsets), skeleton,
-                          observed[0].local_rotations[-1, 0].double(), start, IKConfig(iterations=100))
+                          observed[0].local_rotations[-1, 0].double(), start, IKConfig())
     # The forearm-hand bone is rigid, so forearm error + hand error >= 30 mm: mean over 20 joints >= 1.5 mm.
     # Leaving only the hand 30 mm off has squared error 900 mm^2, so the optimum's mean distance is
     # at most sqrt(20 * 900) / 20 = 6.7 mm (Cauchy-Schwarz).
@@ -141,7 +143,8 @@ def test_angles_are_unwrapped_and_fast_joints_reported(tmp_path):
     eulers[:, 7, 0] = np.linspace(0.0, 1.4, OBSERVED + FUTURE)  # LeftForeArm_z at 2.4 rad/s
     state, target = state_from_eulers(skeletons[0], eulers, np.zeros((OBSERVED + FUTURE, 3)))
     observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target
-    exports = export_prediction(observed, predicted, skeletons, infos, tmp_path, ExportConfig(max_joint_velocity=2.0))
+    exports = export_prediction(observed, predicted, skeletons, infos, tmp_path,
+                                ExportConfig(max_joint_velocity=2.0))
     sidecar, table = check_files(exports[0], skeletons[0], target, 1e-5)
     header = read_csv(exports[0].motion_csv)[0]
     column = table[:, header.index("LeftArm_y")]
@@ -156,3 +159,27 @@ def test_plot_replay_writes_a_png(tmp_path):
     positions = np.random.default_rng(4).normal(size=(5, 21, 3))
     path = plot_replay(positions, positions + 0.01, tmp_path / "replay.png", parents=tuple(range(-1, 20)))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_ik_jacobian_matches_autograd_through_our_fk():
+    """The revolute-chain Jacobian of the IK equals torch.autograd's through FK(urdf_angles_to_rotations)."""
+    rng = np.random.default_rng(6)
+    skeleton = random_hhi_skeleton(rng)
+    angles = torch.from_numpy(rng.uniform(-1.4, 1.4, size=(3, 60)))
+    root = torch.from_numpy(Rotation.random(3, random_state=6).as_matrix())
+    offsets, translation = torch.from_numpy(skeleton.offsets), torch.from_numpy(rng.normal(size=(3, 3)))
+    fk = ForwardKinematics(skeleton.parents)
+
+    def positions(rotvec, angles):  # root turned by a world rotation vector, as the IK steps it
+        return fk.positions(urdf_angles_to_rotations(angles, rotvec_to_rotmat(rotvec) @ root, skeleton), offsets,
+                            translation)
+
+    rotvec = torch.zeros(3, 3, dtype=torch.float64)
+    d_rotvec, d_angles = torch.autograd.functional.jacobian(positions, (rotvec, angles))
+    frames = torch.arange(3)
+    expected = torch.cat([d_rotvec[frames, :, :, frames], d_angles[frames, :, :, frames]], dim=-1).reshape(3, 63, 63)
+    global_rotations, joint_positions = fk.transforms(urdf_angles_to_rotations(angles, root, skeleton), offsets,
+                                                      translation)
+    jac = position_jacobian(joint_positions, world_axes(angles, global_rotations, skeleton),
+                            descendant_mask(skeleton.parents))
+    np.testing.assert_allclose(jac.numpy(), expected.numpy(), atol=1e-10)

@@ -28,8 +28,8 @@ def register(subparsers) -> None:
     parser.add_argument("--at", type=float, help="time (s) of the first predicted frame (default: mid-take)")
     parser.add_argument("--max-joint-velocity", type=float, default=10.0,
                         help="report joints faster than this, rad/s (default 10)")
-    parser.add_argument("--ik-iterations", type=int, default=200,
-                        help="L-BFGS iterations of the IK for position models (default 200)")
+    parser.add_argument("--ik-iterations", type=int, default=50,
+                        help="at most this many Levenberg-Marquardt steps of the IK for position models (default 50)")
     parser.add_argument("--device", default="cpu", help="torch device for the model (default cpu)")
     parser.set_defaults(func=run)
 

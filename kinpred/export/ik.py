@@ -1,9 +1,13 @@
 """Inverse kinematics: URDF joint angles (and the free-flyer root rotation) fitted to joint positions.
 
-Position models predict joint positions only; a robot needs joint angles. The fit runs our differentiable
-FK on all frames at once (frames are independent, so one L-BFGS problem over the batch is the same as F
-small ones), warm-started from a given pose (the last observed one), with every angle kept within its
-limits by the parametrization angle = limit * sin(u).
+Position models predict joint positions only; a robot needs joint angles. The fit is a batched
+Levenberg-Marquardt over all frames at once (each frame its own 63-parameter least-squares problem, solved
+side by side), on our FK (kinpred.skeleton.fk), warm-started from a given pose (the last observed one),
+every angle projected back within its limits after each step.
+
+The Jacobian is the revolute-chain one: turning joint j's k-th revolute (world axis a_jk, pivot p_j) moves
+each descendant d by a_jk x (p_d - p_j); turning the root by a world rotation vector w moves every joint by
+w x (p_d - p_root). Degrees of freedom that move no joint (e.g. a hand's twist) keep their warm start.
 """
 
 from __future__ import annotations
@@ -15,28 +19,76 @@ import torch
 
 from kinpred.errors import KinpredError
 from kinpred.skeleton.fk import ForwardKinematics
-from kinpred.skeleton.rotations import rotvec_to_rotmat
+from kinpred.skeleton.rotations import axis_rotmat, rotvec_to_rotmat
 from kinpred.skeleton.skeleton import Skeleton
-from kinpred.skeleton.urdf import JOINT_LIMIT, urdf_angles_to_rotations
+from kinpred.skeleton.urdf import JOINT_LIMIT, joints_by_channel_order, urdf_angles_to_rotations
+
+AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
 
 
 @dataclass(frozen=True)
 class IKConfig:
-    """iterations: L-BFGS iterations (each with a strong-Wolfe line search); limit: |angle| bound in
-    radians (the URDF's)."""
+    """iterations: at most this many Levenberg-Marquardt steps; limit: |angle| bound in radians (the
+    URDF's); tolerance_mm: a frame is done when a step improves its RMS joint error by less than this."""
 
-    iterations: int = 200
+    iterations: int = 50
     limit: float = JOINT_LIMIT
+    tolerance_mm: float = 1e-4
 
 
 @dataclass
 class IKFit:
     """angles (F, 3*(J-1)) radians; root_rotations (F, 3, 3); residual_mm (F,): mean distance of the
-    non-root joints to their targets, millimetres (the root joint is placed exactly)."""
+    non-root joints to their targets, millimetres (the root joint is placed exactly); iterations: steps run."""
 
     angles: torch.Tensor
     root_rotations: torch.Tensor
     residual_mm: torch.Tensor
+    iterations: int
+
+
+def descendant_mask(parents: tuple[int, ...]) -> torch.Tensor:
+    """(J, J) float, [j, d] = 1 where d is a strict descendant of j."""
+    mask = torch.zeros(len(parents), len(parents), dtype=torch.float64)
+    for joint, parent in enumerate(parents):
+        while parent >= 0:
+            mask[parent, joint] = 1.0
+            parent = parents[parent]
+    return mask
+
+
+def world_axes(angles: torch.Tensor, global_rotations: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
+    """(F, J, 3, 3): [f, j, k] the world axis of joint j's k-th revolute (the root's: world x, y, z).
+
+    angles: (F, 3*(J-1)) URDF angles; global_rotations: (F, J, 3, 3) from FK.
+    """
+    frames, joints = global_rotations.shape[:2]
+    per_joint = angles.unflatten(-1, (joints - 1, 3))
+    axes = global_rotations.new_zeros(frames, joints, 3, 3)
+    axes[:, 0] = torch.eye(3, dtype=global_rotations.dtype, device=global_rotations.device)
+    for order, members in joints_by_channel_order(skeleton).items():
+        first, second, third = (AXIS_INDEX[axis] for axis in order)
+        index = torch.tensor(members, device=angles.device)
+        parent = global_rotations[:, torch.tensor([skeleton.parents[j] for j in members], device=angles.device)]
+        # R_j = R_parent R_0(a0) R_1(a1) R_2(a2): axis 0 is R_parent's column, axis 1 is (R_parent R_0)'s,
+        # axis 2 is R_j's (R_2 leaves its own axis alone).
+        axes[:, index, 0] = parent[..., :, first]
+        axes[:, index, 1] = (parent @ axis_rotmat(per_joint[:, index - 1, 0], order[0]))[..., :, second]
+        axes[:, index, 2] = global_rotations[:, index, :, third]
+    return axes
+
+
+def position_jacobian(positions: torch.Tensor, axes: torch.Tensor, descendants: torch.Tensor) -> torch.Tensor:
+    """(F, 3J, 3J) Jacobian of the joint positions (rows: joint d, coordinate) with respect to the root's
+    world rotation vector (columns 0-2) and the URDF angles (columns 3.., :func:`urdf_joint_names` order).
+
+    positions: (F, J, 3); axes: (F, J, 3, 3) from :func:`world_axes`; descendants: (J, J) from
+    :func:`descendant_mask`.
+    """
+    frames, joints = positions.shape[:2]
+    lever = positions[:, None, :, :] - positions[:, :, None, :]  # [f, j, d] = p_d - p_j
+    jac = torch.linalg.cross(axes[:, :, :, None, :], lever[:, :, None, :, :], dim=-1) * descendants[:, None, :, None]
+    return jac.permute(0, 3, 4, 1, 2).reshape(frames, 3 * joints, 3 * joints)
 
 
 def fit_urdf_angles(target_positions: torch.Tensor, offsets: torch.Tensor, skeleton: Skeleton,
@@ -54,38 +106,46 @@ def fit_urdf_angles(target_positions: torch.Tensor, offsets: torch.Tensor, skele
     device = target_positions.device
     as64 = lambda t: torch.as_tensor(t, dtype=torch.float64, device=device)  # noqa: E731
     target, offsets = as64(target_positions), as64(offsets)
-    init_angles = as64(init_angles).expand(frames, 3 * (joints - 1))
-    init_root = as64(init_root_rotation).expand(frames, 3, 3)
-    if (init_angles.abs() > config.limit).any():
+    angles = as64(init_angles).expand(frames, 3 * (joints - 1)).clone()
+    root = as64(init_root_rotation).expand(frames, 3, 3).clone()
+    if (angles.abs() > config.limit + 1e-9).any():
         raise KinpredError(f"IK initial angles exceed the joint limit of {config.limit} rad")
-    # angle = limit * sin(u) keeps every angle within its limits; the root turns by a rotation vector
-    # relative to its initial rotation (far from the rotation vector's singularity at pi).
-    u = torch.asin(init_angles / config.limit).clone().requires_grad_()
-    root_delta = torch.zeros(frames, 3, dtype=torch.float64, device=device, requires_grad=True)
     fk = ForwardKinematics(skeleton.parents)
     root_translation = target[:, 0] - offsets[0]
+    mask = descendant_mask(skeleton.parents).to(device)
 
-    def positions() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        angles = config.limit * torch.sin(u)
-        root = init_root @ rotvec_to_rotmat(root_delta)
-        return fk.positions(urdf_angles_to_rotations(angles, root, skeleton), offsets, root_translation), angles, root
+    def evaluate(angles: torch.Tensor, root: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Residuals (F, 3*(J-1)) of the non-root joints, their costs (F,), and the Jacobian (F, 3(J-1), 3J)."""
+        global_rotations, positions = fk.transforms(urdf_angles_to_rotations(angles, root, skeleton), offsets,
+                                                    root_translation)
+        residual = (positions - target)[:, 1:].flatten(1)
+        jac = position_jacobian(positions, world_axes(angles, global_rotations, skeleton), mask)[:, 3:]
+        return residual, residual.square().sum(-1), jac
 
-    optimizer = torch.optim.LBFGS([u, root_delta], lr=1.0, max_iter=config.iterations,
-                                  tolerance_grad=1e-12, tolerance_change=1e-15, history_size=20,
-                                  line_search_fn="strong_wolfe")
-
-    def closure() -> torch.Tensor:
-        optimizer.zero_grad()
-        # Squared error in mm^2, summed over frames: each frame's own least-squares problem.
-        loss = ((positions()[0] - target) * 1000).square().sum(-1).mean(-1).sum()
-        loss.backward()
-        return loss
-
-    optimizer.step(closure)
-    with torch.no_grad():
-        fitted, angles, root = positions()
-        residual = ((fitted - target).norm(dim=-1)[:, 1:] * 1000).mean(-1)
-    return IKFit(angles.detach(), root.detach(), residual)
+    residual, cost, jac = evaluate(angles, root)
+    damping = torch.full((frames,), 1e-3, dtype=torch.float64, device=device)
+    active = torch.ones(frames, dtype=torch.bool, device=device)
+    eye = torch.eye(3 * joints, dtype=torch.float64, device=device)
+    steps = 0
+    for steps in range(1, config.iterations + 1):
+        normal = jac.transpose(1, 2) @ jac
+        gradient = jac.transpose(1, 2) @ residual[..., None]
+        step = -torch.linalg.solve(normal + damping[:, None, None] * eye, gradient)[..., 0] * active[:, None]
+        new_root = rotvec_to_rotmat(step[:, :3]) @ root
+        new_angles = (angles + step[:, 3:]).clamp(-config.limit, config.limit)
+        new_residual, new_cost, new_jac = evaluate(new_angles, new_root)
+        better = new_cost < cost
+        rms_gain_mm = (cost.sqrt() - new_cost.sqrt()) * 1000 / np.sqrt(joints - 1)
+        keep = better[:, None]
+        angles, root = torch.where(keep, new_angles, angles), torch.where(keep[..., None], new_root, root)
+        residual, jac = torch.where(keep, new_residual, residual), torch.where(keep[..., None], new_jac, jac)
+        cost = torch.where(better, new_cost, cost)
+        damping = torch.where(better, damping / 3, damping * 4).clamp(1e-9, 1e6)
+        active &= ~(better & (rms_gain_mm < config.tolerance_mm)) & (damping < 1e6)
+        if not active.any():
+            break
+    distances = residual.unflatten(-1, (joints - 1, 3)).norm(dim=-1)
+    return IKFit(angles, root, distances.mean(-1) * 1000, steps)
 
 
 def unwrap_angles(angles: np.ndarray) -> np.ndarray:

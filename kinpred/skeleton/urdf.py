@@ -101,7 +101,7 @@ def write_urdf(path: str | Path, skeleton: Skeleton, name: str) -> Path:
     return path
 
 
-def _joints_by_order(skeleton: Skeleton) -> dict[str, list[int]]:
+def joints_by_channel_order(skeleton: Skeleton) -> dict[str, list[int]]:
     """Non-root joints grouped by channel order, so each group converts in one batched call."""
     groups: dict[str, list[int]] = {}
     for joint in range(1, skeleton.num_joints):
@@ -116,7 +116,7 @@ def rotations_to_urdf_angles(local_rotations: torch.Tensor, skeleton: Skeleton) 
         raise KinpredError(f"expected local rotations (..., {skeleton.num_joints}, 3, 3), "
                            f"got {tuple(local_rotations.shape)}")
     angles = local_rotations.new_empty(*local_rotations.shape[:-3], skeleton.num_joints - 1, 3)
-    for order, joints in _joints_by_order(skeleton).items():
+    for order, joints in joints_by_channel_order(skeleton).items():
         index = torch.tensor(joints, device=local_rotations.device)
         angles[..., index - 1, :] = rotmat_to_euler(local_rotations[..., index, :, :], order)
     return angles.flatten(-2)
@@ -133,7 +133,7 @@ def urdf_angles_to_rotations(angles: torch.Tensor, root_rotation: torch.Tensor,
     batch = torch.broadcast_shapes(per_joint.shape[:-2], root_rotation.shape[:-2])
     rotations = angles.new_empty(*batch, skeleton.num_joints, 3, 3)
     rotations[..., 0, :, :] = root_rotation
-    for order, joints in _joints_by_order(skeleton).items():
+    for order, joints in joints_by_channel_order(skeleton).items():
         index = torch.tensor(joints, device=angles.device)
         rotations[..., index, :, :] = euler_to_rotmat(per_joint[..., index - 1, :], order)
     return rotations
