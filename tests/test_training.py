@@ -157,3 +157,78 @@ def test_truncated_checkpoint_is_a_clear_error(tmp_path):
         load_checkpoint(path)
     with pytest.raises(KinpredError, match="no checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    from kinpred.data.synth import generate_dataset
+
+    root = tmp_path_factory.mktemp("tiny")
+    generate_dataset(root, "tiny", progress=False)
+    return root
+
+
+TINY_RUN = """
+name = "tiny_rot6d"
+[data]
+max_train_windows = 16
+max_val_windows = 4
+[representation]
+name = "rot6d"
+[model]
+name = "idd"
+blocks = 1
+channels = 16
+heads = 2
+ff = 16
+step_embedding = 16
+frame_embedding = 16
+feature_embedding = 4
+[losses]
+fk_position = 1.0
+[train]
+epochs = 1
+batch_size = 8
+[sample]
+steps = 2
+"""
+
+
+def test_train_and_predict_through_the_cli(tiny_dataset, tmp_path, capsys):
+    import json
+
+    from kinpred.cli import main
+    from kinpred.data.manifest import read_manifest
+    from kinpred.evaluation.metrics import link_lengths
+    from kinpred.skeleton.bvh import read_bvh
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY_RUN)
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--data", str(tiny_dataset), "--out", str(run),
+                 "--device", "cpu", "--no-progress"]) == 0
+    with (run / "log.csv").open() as file:
+        row = next(csv.DictReader(file))
+    assert {"diffusion", "fk_position", "loss", "val_loss", "val_mpjpe_cg_mm", "val_mpjpe_cr_mm"} <= set(row)
+    assert math.isfinite(float(row["val_mpjpe_cg_mm"]))
+
+    take = next(t for t in read_manifest(tiny_dataset / "manifest.csv") if t.pair == "GR-JW")
+    cg_file, cr_file = tiny_dataset / take.cg_file, tiny_dataset / take.cr_file
+    out = tmp_path / "prediction"
+    assert main(["predict", "--run", str(run), "--cg", str(cg_file), "--cr", str(cr_file), "--at", "2.0",
+                 "--out", str(out)]) == 0
+    for role, source in (("cg", cg_file), ("cr", cr_file)):
+        predicted, recorded = read_bvh(out / f"{role}.bvh"), read_bvh(source)
+        assert predicted.num_frames == 24 and predicted.fps == 24.0
+        assert predicted.skeleton.names == recorded.skeleton.names
+        sidecar = json.loads((out / f"{role}.json").read_text())
+        assert sidecar["start_s"] == 2.0 and sidecar["fitted"] is False and sidecar["bvh"] == f"{role}.bvh"
+        # An angle model keeps the subject's bones: every predicted link has the recorded subject's length.
+        positions = torch.tensor(sidecar["positions"], dtype=torch.float64)
+        lengths = link_lengths(positions, recorded.skeleton.parents)
+        expected = torch.from_numpy(recorded.skeleton.link_lengths())
+        assert torch.allclose(lengths, expected.expand_as(lengths), atol=1e-5)
+    capsys.readouterr()
+    assert main(["predict", "--run", str(run), "--cg", str(cg_file), "--cr", str(cr_file), "--at", "0.5",
+                 "--out", str(out)]) == 2
+    assert "--at must be between 1 s" in capsys.readouterr().err
