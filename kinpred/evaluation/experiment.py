@@ -191,6 +191,13 @@ def _is_finished(run_dir: Path, config) -> bool:
     return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
 
 
+def resolve_device(device: str) -> str:
+    """"auto" -> "cuda" when a GPU is present, else "cpu"; any other name unchanged."""
+    if device != "auto":
+        return device
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool):
     """The entry's :class:`kinpred.training.Run`: a baseline, a finished run reused, or one trained now.
 
@@ -202,7 +209,7 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
 
     protocol = evaluation_protocol(plan)
     if entry.baseline is not None:
-        return baseline_run(entry.baseline, protocol, device="cpu" if device == "auto" else device)
+        return baseline_run(entry.baseline, protocol, device=resolve_device(device))
     config = entry_config(entry, plan)
     data = config.data
     if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
@@ -213,7 +220,7 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
     if not _is_finished(run_dir, config):
         train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
               progress=progress)
-    return load_run(run_dir, device="cpu" if device == "auto" else device)
+    return load_run(run_dir, device=resolve_device(device))
 
 
 def evaluation_indices(count: int, limit: int | None, seed: int) -> torch.Tensor:
