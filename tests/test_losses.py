@@ -106,3 +106,15 @@ def test_loss_weights_defaults_and_validation():
         LossWeights(fk_position=-1.0)
     with pytest.raises(KinpredError, match="velocity"):
         LossWeights(velocity="a lot")
+
+
+def test_gradients_are_finite_where_prediction_equals_target():
+    """Observed frames are copied into estimates, so zero errors (and zero-length bones) must not give NaN."""
+    state = fk_state(7)
+    positions = state.positions.clone().requires_grad_(True)
+    pred = AgentState(positions, state.root_translation, None, state.offsets)
+    collapsed = torch.zeros_like(positions, requires_grad=True)
+    total = (fk_position_loss(pred, state) + velocity_loss(positions, state.positions, time_dim=-3)
+             + link_length_loss(collapsed, state.offsets, HHI_PARENTS))
+    total.backward()
+    assert torch.isfinite(positions.grad).all() and torch.isfinite(collapsed.grad).all()
