@@ -16,6 +16,15 @@ TINY = dict(blocks=1, channels=16, heads=2, ff=16, step_embedding=16, frame_embe
             dropout=0.0, dct_coefficients=6)
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """These tiny models run fastest on one thread (and do not fight the other tests for the cores)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def plain(batch, frames=T, observed=O):
     return observed_mask(frames, observed, A).expand(batch, frames, A)
 
