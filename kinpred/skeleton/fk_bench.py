@@ -28,6 +28,7 @@ class FkBenchResult:
     batch: int
     device: str
     dtype: str
+    threads: int
     poses_per_s: float
     pk_poses_per_s: float
     angles_poses_per_s: float
@@ -87,7 +88,7 @@ def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: in
         root_position = root_translation + offsets[0]
         pk_positions = root_position[:, None] + (root_rotation[:, None] @ local[..., None])[..., 0]
         max_err = (ours() - pk_positions).norm(dim=-1).max().item()
-    return FkBenchResult(batch, str(dev), "float32", batch / seconds["ours"], batch / seconds["pk"],
+    return FkBenchResult(batch, str(dev), "float32", torch.get_num_threads(), batch / seconds["ours"], batch / seconds["pk"],
                          batch / seconds["angles"], seconds["pk"] / seconds["ours"], max_err)
 
 
@@ -96,6 +97,7 @@ def register_bench(bench_subparsers) -> None:
     parser.add_argument("--batch", type=int, default=12288, help="poses per call (default 12288 = 256 x 48)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument("--repeats", type=int, default=5, help="timed rounds, best kept (default 5)")
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's own choice)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.set_defaults(func=_run)
 
@@ -103,19 +105,21 @@ def register_bench(bench_subparsers) -> None:
 def _run(args) -> int:
     from kinpred.errors import KinpredError
 
-    if args.batch < 1 or args.repeats < 1:
-        raise KinpredError("--batch and --repeats must be positive")
+    if args.batch < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
+        raise KinpredError("--batch, --repeats and --threads must be positive")
     try:
         device = torch.device(args.device)
     except RuntimeError:
         raise KinpredError(f"unknown device {args.device!r}") from None
     if device.type == "cuda" and not torch.cuda.is_available():
         raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     result = bench_fk(args.batch, args.device, args.repeats)
     if args.json:
         print(json.dumps(asdict(result)))
     else:
-        print(f"FK, batch {result.batch}, {result.device}, {result.dtype}: ours {result.poses_per_s:,.0f} poses/s, "
+        print(f"FK, batch {result.batch}, {result.device}, {result.dtype}, {result.threads} threads: ours {result.poses_per_s:,.0f} poses/s, "
               f"pytorch-kinematics {result.pk_poses_per_s:,.0f} poses/s, ratio {result.ratio:.1f}; "
               f"ours from URDF angles {result.angles_poses_per_s:,.0f} poses/s; "
               f"max deviation {result.max_err_m:.2e} m")
