@@ -15,6 +15,8 @@ def register(subparsers) -> None:
                         help="tiny: 7 takes for tests; demo: ~75 takes; full: Table I counts (908 takes)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same files)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="then print Zero-Vel / Const-Vel MPJPE on the test split against the paper's Table III")
     parser.set_defaults(func=run)
 
 
@@ -25,4 +27,13 @@ def run(args) -> int:
     pairs = len({take.pair for take in takes})
     print(f"wrote {len(takes)} takes ({2 * len(takes)} BVH files) of {pairs} pairs and manifest.csv to {args.out} "
           "(synthetic data, not HHI-Assist recordings)")
+    if args.calibrate:
+        from kinpred.data.synth.calibration import baseline_mpjpe, calibration_checks
+
+        figures = baseline_mpjpe(args.out, "test", progress=not args.quiet)
+        for name, agents in figures.items():
+            for agent, values in agents.items():
+                print(f"synthetic test split, {name} {agent}: " + ", ".join(f"{k} {v:.1f}" for k, v in values.items()))
+        for description, passed in calibration_checks(figures):
+            print(f"{'ok  ' if passed else 'MISS'} {description}")
     return 0

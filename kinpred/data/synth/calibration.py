@@ -48,3 +48,67 @@ def calibration_checks(figures: dict) -> list[tuple[str, bool]]:
         checks.append((f"{agent} 1000 ms: const_vel {const['1000']:.1f} > zero_vel {zero['1000']:.1f}",
                        const["1000"] > zero["1000"]))
     return checks
+
+
+# Observed frames (counted back from the last observed one) a linear probe sees of each agent.
+PROBE_FRAMES = (1, 3, 5, 9)
+
+
+def _probe_inputs(cg, cr, observed: int):
+    """Per agent (CG, CR): (B, K) own features and (B, K) partner features, and (B, F, J, 3) future targets.
+
+    States are in the canonical frame of the CG at the last observed frame. Features: pelvis-relative
+    joints and pelvis positions at PROBE_FRAMES; targets: future pelvis-relative joints.
+    """
+    import torch
+
+    from kinpred.representations.frame import canonical_transform
+
+    transform = canonical_transform(cg, observed - 1)
+    states = [transform.apply(state).positions for state in (cg, cr)]
+    frames = [observed - k for k in PROBE_FRAMES]
+    features = []
+    for positions in states:
+        seen = positions[:, frames]
+        features.append(torch.cat([(seen - seen[..., :1, :]).flatten(1), seen[..., 0, :].flatten(1)], dim=1))
+    targets = [positions[:, observed:] for positions in states]
+    last = [positions[:, observed - 1:observed] for positions in states]
+    return features, targets, last
+
+
+def partner_information(data_dir: str | Path, train_split: str = "train", test_split: str = "test",
+                        ridge: float = 1e-3) -> dict:
+    """How much the partner's past helps predict an agent's future, measured with a linear probe.
+
+    Ridge regressions from the observed second (PROBE_FRAMES) to each agent's future pelvis-relative
+    pose change, fitted on ``train_split`` and scored on ``test_split``: {"CG": {"own": mm, "own+partner":
+    mm}, "CR": {...}}, MPJPE averaged over the future frames (kinpred.evaluation.metrics).
+    """
+    import torch
+
+    from kinpred.data import load_windows
+    from kinpred.evaluation.metrics import mpjpe_per_frame, pelvis_aligned
+
+    def arrays(split):
+        windows = load_windows(data_dir, split, progress=False)
+        cg, cr = windows.get(torch.arange(len(windows)))
+        return _probe_inputs(cg.to(torch.float64), cr.to(torch.float64), windows.protocol.observed)
+
+    (train_x, train_y, train_last), (test_x, test_y, test_last) = arrays(train_split), arrays(test_split)
+    result = {}
+    for agent, name in enumerate(("CG", "CR")):
+        result[name] = {}
+        for label, inputs in (("own", [agent]), ("own+partner", [agent, 1 - agent])):
+            x_train = torch.cat([train_x[k] for k in inputs], dim=1)
+            x_test = torch.cat([test_x[k] for k in inputs], dim=1)
+            mean, std = x_train.mean(0), x_train.std(0).clamp_min(1e-6)
+            x_train, x_test = (x_train - mean) / std, (x_test - mean) / std
+            x_train = torch.cat([x_train, torch.ones(len(x_train), 1, dtype=x_train.dtype)], dim=1)
+            x_test = torch.cat([x_test, torch.ones(len(x_test), 1, dtype=x_test.dtype)], dim=1)
+            change = (pelvis_aligned(train_y[agent]) - pelvis_aligned(train_last[agent])).flatten(1)
+            gram = x_train.T @ x_train
+            weights = torch.linalg.solve(gram + ridge * len(x_train) * torch.eye(len(gram), dtype=gram.dtype),
+                                         x_train.T @ change)
+            predicted = pelvis_aligned(test_last[agent]) + (x_test @ weights).reshape(test_y[agent].shape)
+            result[name][label] = float(mpjpe_per_frame(predicted, test_y[agent]).mean())
+    return result

@@ -15,10 +15,6 @@ from kinpred.data.synth.anthropometry import Subject
 from kinpred.data.synth.poses import Pose, body_point, normalize
 from kinpred.data.synth.profiles import lerp
 
-# Grip styles of the maneuvers: where the caregiver's hands go on the receiver.
-GRIP_STYLES = ("side", "lever", "hug", "full", "axilla")
-
-
 def heading_towards(origin: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(F,) yaw (radians about Y) that turns the +Z facing direction from ``origin`` towards ``target`` (F, 3)."""
     delta = target - origin
@@ -50,7 +46,7 @@ def contact_points(style: str, receiver: Pose, near_side: str) -> np.ndarray:
     """(F, 2, 3) the two points on the receiver's body the caregiver's hands hold in ``style``.
 
     near_side: "Left" or "Right", the receiver's side the caregiver stands at (side assist). The
-    "lever" style has no fixed body points (hands grip hands); its points come from :func:`lever_grips`.
+    "lever" style has no fixed body points: hands grip hands at :func:`lever_grips`.
     """
     h = receiver.subject.height
     near = 1.0 if near_side == "Left" else -1.0

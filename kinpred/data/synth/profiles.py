@@ -18,11 +18,6 @@ def ramp(times: np.ndarray, start: float, duration: float) -> np.ndarray:
     return smoothstep((times - start) / max(duration, 1e-6))
 
 
-def window(times: np.ndarray, start: float, rise: float, end: float, fall: float) -> np.ndarray:
-    """(F,) 0 -> 1 over [start, start + rise], back to 0 over [end, end + fall]."""
-    return ramp(times, start, rise) * (1.0 - ramp(times, end, fall))
-
-
 def lerp(a, b, weight: np.ndarray) -> np.ndarray:
     """(F, ...) a + weight (b - a) for a per-frame ``weight`` (F,).
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from kinpred.data.synth.anthropometry import Subject
 from kinpred.data.synth.coupling import (contact_points, elbow_poles, facing, hands_to_nearest, heading_towards,
-                                         lean_to_reach, lever_grips, receiver_hands, resting_hands, shoulders)
+                                         lean_to_reach, receiver_hands, resting_hands, shoulders)
 from kinpred.data.synth.poses import (BodyTargets, Pose, fit_pelvis_to_feet, rot_x, rot_y, solve_body,
                                       with_arms)
 from kinpred.data.synth.profiles import delayed_follow, lerp, ramp, smooth_noise, smoothstep
@@ -214,13 +214,9 @@ def above_floor(wrists: np.ndarray, clearance: float = 0.05) -> np.ndarray:
 
 def lean_target(style: str, cr_body: Pose, near_side: str) -> np.ndarray:
     """(F, 3) the point the caregiver's trunk leans towards: the middle of its future contact points."""
-    if style == "lever":
-        return body_chest(cr_body) + np.array([0.0, -0.12 * cr_body.subject.height, 0.0])
+    if style == "lever":  # the grips lie in front of the receiver's chest (Spine1), a little lower
+        return cr_body.positions[:, 2] + np.array([0.0, -0.12 * cr_body.subject.height, 0.0])
     return contact_points(style, cr_body, near_side).mean(axis=1)
-
-
-def body_chest(pose: Pose) -> np.ndarray:
-    return pose.positions[:, 2]
 
 
 def caregiver_steps(times: np.ndarray, progress: np.ndarray, feet0: np.ndarray, shift: np.ndarray,
@@ -402,14 +398,13 @@ def unconstrained(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float
 
 
 def free_steps(times: np.ndarray, feet0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """(F, 2, 3) feet that make a few random steps (both feet, one after the other) during the take."""
+    """(F, 2, 3) feet that make a few random repositioning steps (one foot, then the other), 2-6 s apart."""
     feet = np.broadcast_to(feet0, (len(times), 2, 3)).copy()
-    for start in np.sort(rng.uniform(1.0, times[-1] - 2.0, size=rng.integers(1, 4))):
+    start = rng.uniform(1.0, 4.0)
+    while start < times[-1] - 2.0:
         shift = np.array([rng.uniform(-0.25, 0.25), 0.0, rng.uniform(-0.25, 0.25)])
-        first = rng.integers(2)
-        step_times = np.array([start, start]) + np.where(np.arange(2) == first, 0.0, 0.6)
-        current = feet[-1]
-        moved = foot_steps(times, current, current + shift, step_times, 0.55, 0.06)
+        step_times = start + np.where(np.arange(2) == rng.integers(2), 0.0, 0.6)
         later = times >= start
-        feet[later] = moved[later]
+        feet[later] = foot_steps(times, feet[-1], feet[-1] + shift, step_times, 0.55, 0.06)[later]
+        start += rng.uniform(2.0, 6.0)
     return feet
