@@ -232,3 +232,41 @@ def test_train_and_predict_through_the_cli(tiny_dataset, tmp_path, capsys):
     assert main(["predict", "--run", str(run), "--cg", str(cg_file), "--cr", str(cr_file), "--at", "0.5",
                  "--out", str(out)]) == 2
     assert "--at must be between 1 s" in capsys.readouterr().err
+
+
+def test_baseline_runs_hold_and_extrapolate_world_positions():
+    from kinpred.training import baseline_run
+
+    windows = smooth_windows()
+    cg, cr = windows.get(torch.arange(len(windows)))
+    observed = PROTOCOL.observed
+    steps = torch.arange(1, PROTOCOL.future + 1, dtype=torch.float64)[None, :, None, None]
+    for state, future in zip((cg, cr), baseline_run("zero_vel", PROTOCOL).predict(cg, cr)):
+        last = state.positions[:, observed - 1:observed].double()
+        assert future.positions.shape == (len(windows), PROTOCOL.future, len(HHI_PARENTS), 3)
+        assert torch.allclose(future.positions.double(), last.expand_as(future.positions), atol=1e-5)
+    for state, future in zip((cg, cr), baseline_run("const_vel", PROTOCOL).predict(cg, cr)):
+        last = state.positions[:, observed - 1:observed].double()
+        velocity = last - state.positions[:, observed - 2:observed - 1].double()
+        assert torch.allclose(future.positions.double(), last + steps * velocity, atol=1e-4)
+
+
+def test_run_predict_aggregates_samples_in_feature_space(tmp_path):
+    windows = smooth_windows()
+    run = load_run(train_on_windows(tiny_config(epochs=1), windows, None, tmp_path / "run", device="cpu",
+                                    progress=False))
+    cg, cr = windows.get(torch.arange(5))
+    torch.manual_seed(0)
+    samples = run.predict(cg, cr, samples=3, aggregate="none")
+    torch.manual_seed(0)
+    mean = run.predict(cg, cr, samples=3, aggregate="mean")
+    assert samples[0].positions.shape == (5, 3, PROTOCOL.future, len(HHI_PARENTS), 3)
+    assert mean[0].positions.shape == (5, PROTOCOL.future, len(HHI_PARENTS), 3)
+    assert not torch.allclose(samples[0].positions[:, 0], samples[0].positions[:, 1])  # stochastic
+    # Positions decode linearly from position features, so the decoded mean is the mean of the decoded.
+    for many, one in zip(samples, mean):
+        assert torch.allclose(many.positions.mean(dim=1), one.positions, atol=1e-4)
+    with pytest.raises(KinpredError, match="aggregate must be one of"):
+        run.predict(cg, cr, aggregate="best")
+    with pytest.raises(KinpredError, match="expected windows of shape"):
+        run.predict(cg.frames(slice(0, 8)), cr.frames(slice(0, 8)))
