@@ -142,7 +142,7 @@ def test_angles_are_unwrapped_and_fast_joints_reported(tmp_path):
     eulers[:, 6, 2] = np.linspace(2.7, 3.3, OBSERVED + FUTURE)
     eulers[:, 7, 0] = np.linspace(0.0, 1.4, OBSERVED + FUTURE)  # LeftForeArm_z at 2.4 rad/s
     state, target = state_from_eulers(skeletons[0], eulers, np.zeros((OBSERVED + FUTURE, 3)))
-    observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target
+    observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target  # noqa: E501
     exports = export_prediction(observed, predicted, skeletons, infos, tmp_path,
                                 ExportConfig(max_joint_velocity=2.0))
     sidecar, table = check_files(exports[0], skeletons[0], target, 1e-5)
@@ -183,3 +183,25 @@ def test_ik_jacobian_matches_autograd_through_our_fk():
     jac = position_jacobian(joint_positions, world_axes(angles, global_rotations, skeleton),
                             descendant_mask(skeleton.parents))
     np.testing.assert_allclose(jac.numpy(), expected.numpy(), atol=1e-10)
+
+
+def test_a_joint_passing_gimbal_lock_stays_continuous(tmp_path):
+    """LeftArm's middle (X) angle goes 60 -> 120 degrees: Euler conversion flips its outer angles by pi at
+    90 degrees; the exported trajectory must not, and must still reproduce the positions."""
+    skeletons, observed, predicted, infos, targets = make_pair(5, with_rotations=True)
+    rng = np.random.default_rng(5)
+    eulers = smooth_eulers(rng, OBSERVED + FUTURE)
+    eulers[:, 6] = np.stack([np.full(OBSERVED + FUTURE, 0.4), np.radians(np.linspace(60, 120, OBSERVED + FUTURE)),
+                             np.full(OBSERVED + FUTURE, -0.5)], axis=-1)
+    state, target = state_from_eulers(skeletons[0], eulers, np.zeros((OBSERVED + FUTURE, 3)))
+    observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target  # noqa: E501
+    export = export_prediction(observed, predicted, skeletons, infos, tmp_path)[0]
+    sidecar, table = check_files(export, skeletons[0], target, 1e-5)
+    header = read_csv(export.motion_csv)[0]
+    arm = table[:, [header.index(f"LeftArm_{axis}") for axis in "zxy"]]
+    # scipy (the same convention) flips: its canonical angles jump by ~pi where the middle angle passes 90.
+    canonical = Rotation.from_euler("ZXY", eulers[:, 6]).as_euler("ZXY")
+    assert np.abs(np.diff(canonical[:, 0])).max() > 3.0
+    assert np.abs(np.diff(arm, axis=0)).max() < 0.1  # 60 degrees over 13 steps = 0.08 rad a step
+    assert not [w for w in sidecar["velocity_warnings"] if w["joint"].startswith("LeftArm_")]
+    assert sidecar["validation"]["passed"]

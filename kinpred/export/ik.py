@@ -147,9 +147,3 @@ def fit_urdf_angles(target_positions: torch.Tensor, offsets: torch.Tensor, skele
     distances = residual.unflatten(-1, (joints - 1, 3)).norm(dim=-1)
     return IKFit(angles, root, distances.mean(-1) * 1000, steps)
 
-
-def unwrap_angles(angles: np.ndarray) -> np.ndarray:
-    """(F, N) angles made continuous in time (np.unwrap per column), each column then shifted by a
-    multiple of 2 pi so that its mean lies within [-pi, pi] (single values may still pass +-pi)."""
-    unwrapped = np.unwrap(angles, axis=0)
-    return unwrapped - 2 * np.pi * np.round(unwrapped.mean(axis=0) / (2 * np.pi))

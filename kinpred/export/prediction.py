@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from kinpred.errors import KinpredError
-from kinpred.export.ik import IKConfig, IKFit, fit_urdf_angles, unwrap_angles
+from kinpred.export.continuity import continuous_angles
+from kinpred.export.ik import IKConfig, IKFit, fit_urdf_angles
 from kinpred.export.replay import pinocchio_replay
 from kinpred.skeleton.bvh import write_bvh
 from kinpred.skeleton.fk import ForwardKinematics
@@ -111,7 +112,7 @@ def export_agent(observed: AgentState, predicted: AgentState, skeleton: Skeleton
     out_dir = Path(out_dir)
     observed, predicted = observed.to("cpu"), predicted.to("cpu")
     angles, root_rotations, fit = _trajectory_angles(observed, predicted, skeleton, config)
-    angles = unwrap_angles(angles)
+    angles = continuous_angles(angles)
     names = urdf_joint_names(skeleton)
     frames_observed, frames = observed.positions.shape[0], angles.shape[0]
     target = torch.cat([observed.positions, predicted.positions]).double().numpy()
