@@ -205,3 +205,16 @@ def test_a_joint_passing_gimbal_lock_stays_continuous(tmp_path):
     assert np.abs(np.diff(arm, axis=0)).max() < 0.1  # 60 degrees over 13 steps = 0.08 rad a step
     assert not [w for w in sidecar["velocity_warnings"] if w["joint"].startswith("LeftArm_")]
     assert sidecar["validation"]["passed"]
+
+
+def test_validation_fails_when_the_exported_angles_do_not_give_the_positions(tmp_path):
+    """An angle-model state whose positions disagree with its rotations by 1 cm: the export says so."""
+    skeletons, observed, predicted, infos, _ = make_pair(7, with_rotations=True)
+    moved = predicted[1].positions.clone()
+    moved[-1, 8] += torch.tensor([0.01, 0.0, 0.0])
+    predicted[1] = AgentState(moved, predicted[1].root_translation, predicted[1].local_rotations,
+                              predicted[1].offsets)
+    exports = export_prediction(observed, predicted, skeletons, infos, tmp_path)
+    assert exports[0].sidecar["validation"]["passed"]
+    validation = exports[1].sidecar["validation"]
+    assert not validation["passed"] and validation["max_error_m"] == pytest.approx(0.01, abs=1e-5)

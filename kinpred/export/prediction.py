@@ -99,6 +99,20 @@ def _stats(values: np.ndarray) -> dict:
     return {"mean": float(values.mean()), "max": float(values.max()), "std": float(values.std())}
 
 
+def _validation(replayed: np.ndarray, target: np.ndarray, frames_observed: int, fit: IKFit | None) -> dict:
+    """Compare pinocchio's replay (T, J, 3) of the exported files with the positions they stand for
+    (T, J, 3): an angle model's must be reproduced; a fitted motion must leave exactly the IK residual
+    (our FK's, re-measured by pinocchio), its observed frames reproduced."""
+    error = np.linalg.norm(replayed - target, axis=-1)
+    if fit is None:
+        max_error = float(error.max())
+        return {"max_error_m": max_error, "tolerance_m": ANGLE_TOLERANCE_M, "passed": max_error <= ANGLE_TOLERANCE_M}
+    observed_error = float(error[:frames_observed].max())
+    gap = float(np.abs(error[frames_observed:, 1:].mean(-1) * 1000 - fit.residual_mm.numpy()).max())
+    return {"observed_max_error_m": observed_error, "residual_gap_mm": gap, "tolerance_mm": RESIDUAL_TOLERANCE_MM,
+            "passed": gap <= RESIDUAL_TOLERANCE_MM and observed_error <= ANGLE_TOLERANCE_M}
+
+
 def export_agent(observed: AgentState, predicted: AgentState, skeleton: Skeleton, info: AgentInfo,
                  out_dir: str | Path, stem: str, config: ExportConfig = ExportConfig()) -> AgentExport:
     """Write ``<stem>.urdf``, ``.motion.csv``, ``.bvh`` and ``.json`` for one agent and validate them.
@@ -129,23 +143,8 @@ def export_agent(observed: AgentState, predicted: AgentState, skeleton: Skeleton
     bvh_path = out_dir / f"{stem}.bvh"
     write_bvh(bvh_path, Motion(skeleton, root_translation, rotations.numpy(), info.fps), unit="m")
 
-    # Validation: pinocchio replays the exported files; it must reproduce the target positions (angle
-    # model) or leave exactly the IK residual (position model: our FK of the fit, re-measured).
     _, replayed = pinocchio_replay(urdf_xml(skeleton, stem), table)
-    error = np.linalg.norm(replayed - target, axis=-1)
-    observed_error = float(error[:frames_observed].max())
-    if fit is None:
-        max_error = float(error.max())
-        passed = max_error <= ANGLE_TOLERANCE_M
-        validation = {"max_error_m": max_error, "tolerance_m": ANGLE_TOLERANCE_M, "passed": passed}
-        residual = None
-    else:
-        replayed_residual = error[frames_observed:, 1:].mean(-1) * 1000
-        gap = float(np.abs(replayed_residual - fit.residual_mm.numpy()).max())
-        passed = gap <= RESIDUAL_TOLERANCE_MM and observed_error <= ANGLE_TOLERANCE_M
-        validation = {"observed_max_error_m": observed_error, "residual_gap_mm": gap,
-                      "tolerance_mm": RESIDUAL_TOLERANCE_MM, "passed": passed}
-        residual = {**_stats(fit.residual_mm.numpy()), "per_frame_mm": fit.residual_mm.tolist()}
+    residual = None if fit is None else {**_stats(fit.residual_mm.numpy()), "per_frame_mm": fit.residual_mm.tolist()}
     sidecar = {
         "subject": info.subject, "role": info.role, "fps": info.fps, "start_time_s": info.start_time,
         "source": info.source, "units": {"length": "m", "angle": "rad", "time": "s"},
@@ -154,7 +153,7 @@ def export_agent(observed: AgentState, predicted: AgentState, skeleton: Skeleton
         "observed_frames": frames_observed, "predicted_frames": frames - frames_observed,
         "ik": None if fit is None else {"config": asdict(config.ik), "iterations": fit.iterations,
                                         "residual_mm": residual},
-        "validation": validation,
+        "validation": _validation(replayed, target, frames_observed, fit),
         "joint_limit_rad": JOINT_LIMIT,
         "beyond_joint_limit": [names[c] for c in np.flatnonzero((np.abs(angles) > JOINT_LIMIT).any(axis=0))],
         "max_joint_velocity_rad_s": config.max_joint_velocity,
