@@ -27,7 +27,8 @@ def test_export_run_writes_four_files_per_agent_and_replays_the_observed_frames(
                  "--out", str(out), "--ik-iterations", "30"]) == 0
     stem = "AA-RM_ChairSideAssist_Take_1_2023-07-26"
     for role, subject, person in (("cg", "AA", written[0]), ("cr", "RM", written[1])):
-        files = {suffix: out / f"{stem}_{role}_{subject}{suffix}" for suffix in (".urdf", ".motion.csv", ".bvh", ".json")}
+        files = {suffix: out / f"{stem}_{role}_{subject}{suffix}"
+                 for suffix in (".urdf", ".motion.csv", ".bvh", ".json")}
         assert all(path.is_file() for path in files.values())
         sidecar = json.loads(files[".json"].read_text())
         assert sidecar["fitted"] is True and sidecar["representation"] == "position" and sidecar["model"] == "const_vel"

@@ -60,6 +60,11 @@ def make_pair(seed, with_rotations):
     return skeletons, observed, predicted, infos, targets
 
 
+def split(state):
+    """(observed, predicted) frames of a whole-window state."""
+    return state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None))
+
+
 def read_csv(path):
     header = path.read_text().splitlines()[0].split(",")
     return header, np.loadtxt(path, delimiter=",", skiprows=1)
@@ -142,7 +147,7 @@ def test_angles_are_unwrapped_and_fast_joints_reported(tmp_path):
     eulers[:, 6, 2] = np.linspace(2.7, 3.3, OBSERVED + FUTURE)
     eulers[:, 7, 0] = np.linspace(0.0, 1.4, OBSERVED + FUTURE)  # LeftForeArm_z at 2.4 rad/s
     state, target = state_from_eulers(skeletons[0], eulers, np.zeros((OBSERVED + FUTURE, 3)))
-    observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target  # noqa: E501
+    observed[0], predicted[0], targets[0] = split(state) + (target,)
     exports = export_prediction(observed, predicted, skeletons, infos, tmp_path,
                                 ExportConfig(max_joint_velocity=2.0))
     sidecar, table = check_files(exports[0], skeletons[0], target, 1e-5)
@@ -194,7 +199,7 @@ def test_a_joint_passing_gimbal_lock_stays_continuous(tmp_path):
     eulers[:, 6] = np.stack([np.full(OBSERVED + FUTURE, 0.4), np.radians(np.linspace(60, 120, OBSERVED + FUTURE)),
                              np.full(OBSERVED + FUTURE, -0.5)], axis=-1)
     state, target = state_from_eulers(skeletons[0], eulers, np.zeros((OBSERVED + FUTURE, 3)))
-    observed[0], predicted[0], targets[0] = state.frames(slice(0, OBSERVED)), state.frames(slice(OBSERVED, None)), target  # noqa: E501
+    observed[0], predicted[0], targets[0] = split(state) + (target,)
     export = export_prediction(observed, predicted, skeletons, infos, tmp_path)[0]
     sidecar, table = check_files(export, skeletons[0], target, 1e-5)
     header = read_csv(export.motion_csv)[0]

@@ -59,7 +59,8 @@ def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: in
 
     dev = torch.device(device)
     rng = np.random.default_rng(seed)
-    skeleton = hhi_skeleton(rng.normal(size=(21, 3)) * 0.15, {j: rng.normal(size=3) * 0.1 for j in HHI_END_SITE_JOINTS})
+    skeleton = hhi_skeleton(rng.normal(size=(21, 3)) * 0.15,
+                            {j: rng.normal(size=3) * 0.1 for j in HHI_END_SITE_JOINTS})
     generator = torch.Generator().manual_seed(seed)
     angles = ((torch.rand(batch, 60, generator=generator) * 2 - 1) * torch.pi).to(dev)
     root_rotation = euler_to_rotmat((torch.rand(batch, 3, generator=generator) * 2 - 1) * torch.pi, "ZXY").to(dev)
@@ -88,8 +89,8 @@ def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: in
         root_position = root_translation + offsets[0]
         pk_positions = root_position[:, None] + (root_rotation[:, None] @ local[..., None])[..., 0]
         max_err = (ours() - pk_positions).norm(dim=-1).max().item()
-    return FkBenchResult(batch, str(dev), "float32", torch.get_num_threads(), batch / seconds["ours"], batch / seconds["pk"],
-                         batch / seconds["angles"], seconds["pk"] / seconds["ours"], max_err)
+    return FkBenchResult(batch, str(dev), "float32", torch.get_num_threads(), batch / seconds["ours"],
+                         batch / seconds["pk"], batch / seconds["angles"], seconds["pk"] / seconds["ours"], max_err)
 
 
 def register_bench(bench_subparsers) -> None:
@@ -119,7 +120,8 @@ def _run(args) -> int:
     if args.json:
         print(json.dumps(asdict(result)))
     else:
-        print(f"FK, batch {result.batch}, {result.device}, {result.dtype}, {result.threads} threads: ours {result.poses_per_s:,.0f} poses/s, "
+        print(f"FK, batch {result.batch}, {result.device}, {result.dtype}, {result.threads} threads: "
+              f"ours {result.poses_per_s:,.0f} poses/s, "
               f"pytorch-kinematics {result.pk_poses_per_s:,.0f} poses/s, ratio {result.ratio:.1f}; "
               f"ours from URDF angles {result.angles_poses_per_s:,.0f} poses/s; "
               f"max deviation {result.max_err_m:.2e} m")
