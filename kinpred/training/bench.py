@@ -17,7 +17,8 @@ from kinpred.skeleton.rotations import rotvec_to_rotmat
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.config import RunConfig
 from kinpred.training.run import Run, make_codec, window_masks
-from kinpred.training.trainer import _TrainingStep, batch_masks, window_losses
+from kinpred.training.ddp import DistContext
+from kinpred.training.trainer import _TrainingStep, batch_masks, optimizer_update, window_losses
 
 # (sampler, steps) timed by default: the paper's DDPM-50 and the fast DDIM settings.
 DEFAULT_SAMPLERS = (("ddpm", 50), ("ddim", 10), ("ddim", 5))
@@ -73,10 +74,7 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
     def update() -> None:
         losses = window_losses(step_module, run.codec, normalizer, config.losses, cg, cr, mask,
                                config.data.observed)
-        optimizer.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(run.model.parameters(), config.train.grad_clip)
-        optimizer.step()
+        optimizer_update(losses["loss"], run.model, optimizer, config.train.grad_clip, DistContext())
 
     update()
     seconds = []

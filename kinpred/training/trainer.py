@@ -104,6 +104,19 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, cg: AgentS
     return terms
 
 
+def optimizer_update(loss: torch.Tensor, model: nn.Module, optimizer: torch.optim.Optimizer, grad_clip: float,
+                     context) -> torch.Tensor:
+    """Backward, clip the gradient norm, and step, unless the loss or the gradient is NaN/inf on some
+    rank (then the weights stay as they were). Returns (2,) [loss, gradient norm], averaged over ranks."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    health = all_reduce_mean(torch.stack([loss.detach(), grad_norm.detach()]), context)
+    if bool(torch.isfinite(health).all()):
+        optimizer.step()
+    return health
+
+
 def fit_normalizer(windows, indices: torch.Tensor, codec, batch_size: int, device: torch.device):
     """A Normalizer fitted on the features of (at most NORMALIZER_WINDOWS of) the windows ``indices``."""
     from kinpred.representations import Normalizer
@@ -307,17 +320,13 @@ def train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: str
                 batch = len(batch_indices)
                 losses = window_losses(step_module, codec, normalizer, config.losses, cg, cr,
                                        batch_masks(masks, batch), data.observed)
-                optimizer.zero_grad(set_to_none=True)
-                losses["loss"].backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.train.grad_clip)
-                health = all_reduce_mean(torch.stack([losses["loss"].detach(), grad_norm.detach()]), context)
+                health = optimizer_update(losses["loss"], model, optimizer, config.train.grad_clip, context)
                 if not bool(torch.isfinite(health).all()):
                     kept = (f"the last good checkpoint (after epoch {epoch}) is kept" if epoch
                             else "no epoch finished, so there is no checkpoint")
                     raise TrainingDiverged(
                         f"training diverged at epoch {epoch + 1}, step {step + 1}: loss {float(health[0])}, "
                         f"gradient norm {float(health[1])}; {kept}; try a lower train.lr", path=out_dir)
-                optimizer.step()
                 step += 1
                 seen += batch
                 for name, value in losses.items():
