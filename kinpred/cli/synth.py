@@ -28,7 +28,7 @@ def run(args) -> int:
     print(f"wrote {len(takes)} takes ({2 * len(takes)} BVH files) of {pairs} pairs and manifest.csv to {args.out} "
           "(synthetic data, not HHI-Assist recordings)")
     if args.calibrate:
-        from kinpred.data.synth.calibration import baseline_mpjpe, calibration_checks
+        from kinpred.data.synth.calibration import baseline_mpjpe, calibration_checks, partner_information
 
         figures = baseline_mpjpe(args.out, "test", progress=not args.quiet)
         for name, agents in figures.items():
@@ -36,4 +36,7 @@ def run(args) -> int:
                 print(f"synthetic test split, {name} {agent}: " + ", ".join(f"{k} {v:.1f}" for k, v in values.items()))
         for description, passed in calibration_checks(figures):
             print(f"{'ok  ' if passed else 'MISS'} {description}")
+        for agent, errors in partner_information(args.out).items():
+            print(f"linear probe, train -> test, {agent} MPJPE avg: own past {errors['own']:.1f} mm, "
+                  f"own + partner's past {errors['own+partner']:.1f} mm")
     return 0

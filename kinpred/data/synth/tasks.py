@@ -234,7 +234,7 @@ def caregiver_steps(times: np.ndarray, progress: np.ndarray, feet0: np.ndarray, 
 def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
                  live: Roles) -> tuple[Pose, Pose]:
     """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
-    tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=2.8)
+    tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=3.1)
     couple = couple_signals(tl, fps)
     times, p = couple.times, couple.progress
     h = cr.height
@@ -284,7 +284,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
                live: Roles) -> tuple[Pose, Pose]:
     """Task 2: the receiver sits up from lying on a bed (45.72 cm) to sitting on its edge; full assist,
     side assist or front (hug)."""
-    tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=5.5)
+    tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=7.2)
     couple = couple_signals(tl, fps)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
