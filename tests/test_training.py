@@ -270,3 +270,35 @@ def test_run_predict_aggregates_samples_in_feature_space(tmp_path):
         run.predict(cg, cr, aggregate="best")
     with pytest.raises(KinpredError, match="expected windows of shape"):
         run.predict(cg.frames(slice(0, 8)), cr.frames(slice(0, 8)))
+
+
+def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
+    from kinpred.losses import LossWeights
+    from kinpred.representations import Normalizer
+    from kinpred.training.run import make_codec, window_masks
+    from kinpred.training.trainer import batch_masks, window_losses
+
+    class Echo(torch.nn.Module):
+        """A 'model' whose clean estimate is its input plus ``error``, with no loss of its own."""
+
+        def __init__(self, error: float):
+            super().__init__()
+            self.error = error
+
+        def forward(self, window, mask):
+            return {}, window + self.error * torch.where(mask[..., None], 0.0, 1.0)
+
+    cg, cr = smooth_windows().get(torch.arange(6))
+    codec = make_codec("rot6d", "svd", HHI_PARENTS, PROTOCOL.observed)
+    normalizer = Normalizer.fit(codec.encode(cg, cr)[0])
+    weights = LossWeights(diffusion=0.0, fk_position=1.0, geodesic=2.0, velocity=3.0, link_length=4.0)
+    mask = batch_masks(window_masks(PROTOCOL.window, PROTOCOL.observed, None), 6)
+    exact = window_losses(Echo(0.0), codec, normalizer, weights, cg, cr, mask, PROTOCOL.observed)
+    assert set(exact) == {"fk_position", "geodesic", "feature_velocity", "link_length", "loss"}
+    for name, value in exact.items():
+        assert float(value) < 1e-3, name
+    off = window_losses(Echo(0.3), codec, normalizer, weights, cg, cr, mask, PROTOCOL.observed)
+    assert float(off["fk_position"]) > 1e-3 and float(off["geodesic"]) > 1e-3
+    assert float(off["link_length"]) < 1e-5  # angles decoded by FK keep the subject's link lengths
+    assert torch.isclose(off["loss"], off["fk_position"] + 2 * off["geodesic"] + 3 * off["feature_velocity"]
+                         + 4 * off["link_length"])
