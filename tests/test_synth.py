@@ -181,3 +181,34 @@ def test_cli_rejects_a_bad_preset_and_an_unusable_folder(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["synth", "--out", str(tmp_path), "--preset", "huge"])
     assert exit_info.value.code == 2
+
+
+def test_reaction_follows_the_drive_only_after_the_delay():
+    from kinpred.data.synth.profiles import delayed_follow
+
+    fps, delay, tau = 10.0, 0.5, 0.2
+    drive = (np.arange(40) >= 10).astype(float)  # the caregiver pulls from frame 10
+    follow = delayed_follow(drive, fps, delay, tau)
+    keep = np.exp(-1.0 / (tau * fps))  # first-order lag: each frame keeps this share of the gap
+    frames = np.arange(40)
+    expected = np.where(frames >= 15, 1.0 - keep ** (frames - 14), 0.0)
+    np.testing.assert_allclose(follow, expected, atol=1e-12)
+
+
+def test_two_bone_ik_keeps_bone_lengths_reaches_and_bends_towards_the_pole():
+    from kinpred.data.synth.poses import two_bone_ik
+
+    rng = np.random.default_rng(0)
+    root = rng.normal(size=(200, 3))
+    target = root + rng.normal(size=(200, 3)) * 0.4
+    pole = rng.normal(size=(200, 3))
+    middle, end = two_bone_ik(root, target, 0.4, 0.35, pole)
+    np.testing.assert_allclose(np.linalg.norm(middle - root, axis=-1), 0.4, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(end - middle, axis=-1), 0.35, atol=1e-9)
+    distance = np.linalg.norm(target - root, axis=-1)
+    reachable = (distance < 0.74) & (distance > 0.06)
+    np.testing.assert_allclose(end[reachable], target[reachable], atol=1e-9)
+    # The middle joint lies on the pole's side of the root-target line.
+    along = (target - root) / np.linalg.norm(target - root, axis=-1, keepdims=True)
+    offset = (middle - root) - np.sum((middle - root) * along, axis=-1, keepdims=True) * along
+    assert (np.sum(offset * pole, axis=-1) > 0).all()
