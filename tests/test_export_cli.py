@@ -55,8 +55,9 @@ def test_export_run_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys
     assert len(err) == 1 and message in err[0]
 
 
-def test_export_run_of_an_angle_model_exports_its_rotations(dataset, tmp_path):
-    """A tiny rot6d IDD trained for two epochs (F's test helpers): no IK, pinocchio reproduces it."""
+@pytest.fixture(scope="module")
+def angle_run(tmp_path_factory):
+    """A tiny rot6d IDD trained for one epoch on F's test windows (6 observed + 6 future frames)."""
     import dataclasses
 
     from kinpred.training import RepresentationConfig
@@ -65,7 +66,12 @@ def test_export_run_of_an_angle_model_exports_its_rotations(dataset, tmp_path):
 
     windows = smooth_windows()
     config = dataclasses.replace(tiny_config(epochs=1), representation=RepresentationConfig(name="rot6d"))
-    run_dir = train_on_windows(config, windows, windows, tmp_path / "run", device="cpu", progress=False)
+    return train_on_windows(config, windows, windows, tmp_path_factory.mktemp("run"), device="cpu", progress=False)
+
+
+def test_export_run_of_an_angle_model_exports_its_rotations(dataset, angle_run, tmp_path):
+    """An angle model through the CLI: no IK, pinocchio reproduces its prediction."""
+    run_dir = angle_run
     out = tmp_path / "export"
     assert main(["export", "--run", str(run_dir), "--data", str(dataset[0]), "--take", TAKE, "--out", str(out)]) == 0
     sidecars = [json.loads(path.read_text()) for path in sorted(out.glob("*.json"))]
@@ -74,3 +80,23 @@ def test_export_run_of_an_angle_model_exports_its_rotations(dataset, tmp_path):
         assert sidecar["fitted"] is False and sidecar["representation"] == "rot6d" and sidecar["model"] == "tiny"
         assert sidecar["observed_frames"] == 6 and sidecar["predicted_frames"] == 6
         assert sidecar["validation"]["passed"] and sidecar["validation"]["max_error_m"] <= 1e-5
+
+
+def test_export_of_kinpred_predict_output(dataset, angle_run, tmp_path):
+    """kinpred predict's cg.json / cr.json, exported with the observed second read again from the BVH files."""
+    root, written = dataset
+    predicted = tmp_path / "predicted"
+    assert main(["predict", "--run", str(angle_run), "--cg", str(written[0].path), "--cr", str(written[1].path),
+                 "--at", "2.0", "--out", str(predicted)]) == 0
+    out = tmp_path / "export"
+    assert main(["export", "--prediction", str(predicted), "--out", str(out)]) == 0
+    for role, subject, person in (("cg", "AA", written[0]), ("cr", "RM", written[1])):
+        stem = out / f"AA-RM_ChairSideAssist_Take_1_2023-07-26_{role}_{subject}"
+        sidecar = json.loads(stem.with_suffix(".json").read_text())
+        assert sidecar["fitted"] is False and sidecar["validation"]["passed"]
+        assert sidecar["observed_frames"] == 24 and sidecar["predicted_frames"] == 6
+        assert sidecar["start_time_s"] == pytest.approx(1.0)
+        replayed = replay_motion_csv(stem.with_suffix(".urdf"), stem.with_suffix(".motion.csv"))
+        np.testing.assert_allclose(replayed[:24], reference_positions(person)[120:240:5], atol=1e-5, rtol=0)
+        document = json.loads((predicted / f"{role}.json").read_text())
+        np.testing.assert_allclose(replayed[24:], document["positions"], atol=1e-5, rtol=0)

@@ -5,6 +5,9 @@
   ``--at`` from the second before it, and write per agent ``<stem>.urdf``, ``.motion.csv`` (observed and
   predicted frames, column ``predicted``), ``.bvh`` and ``.json``. RUN is a run folder or a baseline name
   (zero_vel, const_vel); TAKE is a take name, or ``PAIR/TAKE`` where names repeat across pairs.
+- ``kinpred export --prediction PRED_DIR [--observed-s S] --out DIR``: the same four files per agent from the
+  output of ``kinpred predict`` (its cg.json / cr.json), the observed frames read again from the source BVH
+  files named there (the ``S`` seconds before the prediction, default 1).
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ def register(subparsers) -> None:
     parser.add_argument("--data", type=Path, help="dataset folder (with --run)")
     parser.add_argument("--take", help="take name, or PAIR/TAKE (with --run)")
     parser.add_argument("--at", type=float, help="time (s) of the first predicted frame (default: mid-take)")
+    parser.add_argument("--prediction", type=Path, help="a `kinpred predict --out` folder to export")
+    parser.add_argument("--observed-s", type=float, default=1.0,
+                        help="with --prediction: seconds of observed frames before the prediction (default 1)")
     parser.add_argument("--max-joint-velocity", type=float, default=10.0,
                         help="report joints faster than this, rad/s (default 10)")
     parser.add_argument("--ik-iterations", type=int, default=50,
@@ -36,6 +42,10 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     prediction_args = {"--data": args.data, "--take": args.take, "--at": args.at}
+    if args.prediction is not None:
+        if args.bvh is not None or args.run is not None:
+            raise KinpredError("--prediction goes without a BVH file and without --run")
+        return _report(_export_predict_output(args), args)
     if args.run is None:
         given = [name for name, value in prediction_args.items() if value is not None]
         if given:
@@ -77,13 +87,12 @@ def _export_prediction(args) -> int:
 
     from kinpred.data import index_dataset, load_take
     from kinpred.data.protocol import Protocol
-    from kinpred.export import AgentInfo, ExportConfig, IKConfig, export_prediction
+    from kinpred.export import AgentInfo, export_prediction
     from kinpred.skeleton.bvh import read_bvh_header
     from kinpred.training import baseline_run, load_run
     from kinpred.training.run import BASELINES
 
-    if args.ik_iterations < 1 or not args.max_joint_velocity > 0:
-        raise KinpredError("--ik-iterations and --max-joint-velocity must be positive")
+    config = _export_config(args)
     take = find_take(index_dataset(args.data).takes, args.take, args.data)
     predictor = (baseline_run(args.run, device=args.device) if args.run in BASELINES and not Path(args.run).is_dir()
                  else load_run(args.run, args.device))
@@ -108,8 +117,77 @@ def _export_prediction(args) -> int:
         skeletons.append(header_skeleton.with_offsets(state.offsets.double().numpy()))
         infos.append(AgentInfo(subject, role, predictor.name, predictor.representation, protocol.fps,
                                (end - protocol.observed) / protocol.fps, f"{take.pair}_{take.take}"))
-    config = ExportConfig(args.max_joint_velocity, IKConfig(iterations=args.ik_iterations))
-    exports = export_prediction(observed, futures, skeletons, infos, args.out, config)
+    return _report(export_prediction(observed, futures, skeletons, infos, args.out, config), args)
+
+
+def _export_config(args):
+    from kinpred.export import ExportConfig, IKConfig
+
+    if args.ik_iterations < 1 or not args.max_joint_velocity > 0:
+        raise KinpredError("--ik-iterations and --max-joint-velocity must be positive")
+    return ExportConfig(args.max_joint_velocity, IKConfig(iterations=args.ik_iterations))
+
+
+def _export_predict_output(args) -> list:
+    """Export the cg.json / cr.json written by ``kinpred predict``: predicted frames from the JSON, observed
+    frames (and the subjects' offsets) from the source BVH files it names."""
+    import json
+
+    import torch
+
+    from kinpred.cli.predict import ROLES, observed_window
+    from kinpred.data.protocol import Protocol
+    from kinpred.export import AgentInfo, export_prediction
+    from kinpred.skeleton.skeleton import AgentState
+
+    config = _export_config(args)
+    documents = []
+    for role in ROLES:
+        path = args.prediction / f"{role}.json"
+        try:
+            documents.append(json.loads(path.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as error:
+            raise KinpredError(f"cannot read a kinpred predict output: {error}", path=path) from None
+        missing = [key for key in ("source", "fps", "start_s", "frames", "positions", "root_translation",
+                                   "local_rotations", "fitted", "run", "representation") if key not in documents[-1]]
+        if missing:
+            raise KinpredError(f"not a kinpred predict output: no {', '.join(missing)}", path=path)
+    fps, frames, start = documents[0]["fps"], documents[0]["frames"], documents[0]["start_s"]
+    observed_frames = round(args.observed_s * fps)
+    if observed_frames < 1:
+        raise KinpredError(f"--observed-s must cover at least one frame at {fps:g} fps")
+    protocol = Protocol(fps=fps, observed=observed_frames, future=frames)
+    sources = [Path(document["source"]) for document in documents]
+    windows, skeletons, _ = observed_window(sources[0], sources[1], start, protocol)
+    observed, predicted, infos = [], [], []
+    for role, document, window, source in zip(ROLES, documents, windows, sources):
+        offsets = window.offsets[0]
+        observed.append(AgentState(*(t[0, :observed_frames] for t in (window.positions, window.root_translation,
+                                                                      window.local_rotations)), offsets))
+        as_tensor = lambda key: torch.tensor(document[key], dtype=torch.float32)  # noqa: E731
+        # A fitted (position-model) prediction is fitted again here, so the export reports its IK residual.
+        rotations = None if document["fitted"] else as_tensor("local_rotations")
+        predicted.append(AgentState(as_tensor("positions"), as_tensor("root_translation"), rotations, offsets))
+        subject, label = _subject_and_take(source, role)
+        infos.append(AgentInfo(subject, role, document["run"], document["representation"], fps,
+                               start - observed_frames / fps, label))
+    skeletons = [skeleton.with_offsets(state.offsets.double().numpy()) for skeleton, state in zip(skeletons, observed)]
+    return export_prediction(observed, predicted, skeletons, infos, args.out, config)
+
+
+def _subject_and_take(source: Path, role: str) -> tuple[str, str]:
+    """(subject initials, ``PAIR_TAKE``) from an HHI-Assist file name; (role, file stem) for other names."""
+    from kinpred.data.names import parse_take_filename
+
+    try:
+        parsed = parse_take_filename(source.name)
+    except KinpredError:
+        return role, source.stem
+    return (parsed.cg if role == "cg" else parsed.cr), f"{parsed.pair}_{parsed.take_name}"
+
+
+def _report(exports: list, args) -> int:
+    """Print one line per exported agent; exit code 1 if a validation failed."""
     failed = False
     for export in exports:
         sidecar = export.sidecar

@@ -194,4 +194,4 @@ def export_prediction(observed: tuple[AgentState, AgentState], predicted: tuple[
 def _safe(text: str) -> str:
     """``text`` usable in a file name: each run of characters other than letters, digits, '-' and '.'
     becomes one underscore."""
-    return re.sub(r"[^\w.-]+|_+", "_", text).strip("_")
+    return re.sub(r"_+", "_", re.sub(r"[^\w.-]", "_", text)).strip("_")
