@@ -116,3 +116,19 @@ def test_aggregate_samples_against_numpy():
     np.testing.assert_allclose(aggregate_samples(samples, "median").numpy(), np.median(samples.numpy(), axis=1))
     with pytest.raises(KinpredError):
         aggregate_samples(samples, "best")
+
+
+def test_clip_x0_bounds_every_estimate_and_the_sample():
+    schedule = NoiseSchedule("cosine", 50)
+    x_T = torch.randn(2, 7, generator=torch.Generator().manual_seed(5))
+    seen = []
+
+    def clip(x0):
+        seen.append(x0.abs().max().item())
+        return x0.clamp(-0.5, 0.5)
+
+    wild = lambda x, t: 3.0 * torch.ones_like(x)  # noqa: E731  (an ε model far off: x̂_0 ≈ -3000 at t = 49)
+    sample = ddim_sample(wild, schedule, x_T, steps=10, clip_x0=clip)
+    assert max(seen) > 100 and sample.abs().max() <= 0.5 + 1e-6
+    identity = ddim_sample(DummyEps(), schedule, x_T, steps=10, clip_x0=lambda x0: x0)
+    torch.testing.assert_close(identity, ddim_sample(DummyEps(), schedule, x_T, steps=10))

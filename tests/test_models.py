@@ -100,6 +100,8 @@ def test_idd_shapes_and_observed_entries(tokens, interaction, time_basis):
     mask[1] = delayed_masks(T, O, 3)[0]            # masks may differ per batch element
     step = model.training_step(window, mask)
     assert step.estimate.shape == window.shape and torch.isfinite(step.losses["diffusion"])
+    if time_basis == "frames":   # the sampler's clip range: the largest |x_0| seen in training
+        torch.testing.assert_close(model.x0_bound, window.abs().amax(dim=0))
     step.losses["diffusion"].backward()
     assert torch.equal(step.estimate[mask], window[mask])
     model.eval()
