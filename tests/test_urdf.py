@@ -98,3 +98,23 @@ def test_wrong_shapes_raise_kinpred_error():
         urdf_angles_to_rotations(torch.zeros(3, 59), torch.eye(3), skeleton)
     with pytest.raises(KinpredError, match="local rotations"):
         rotations_to_urdf_angles(torch.zeros(3, 20, 3, 3), skeleton)
+
+
+def test_pinocchio_mass_matrix_is_positive_definite_with_massless_intermediate_links():
+    """Tiny inertials on the joint links only: pinocchio loads the massless intermediates, and its
+    joint-space inertia matrix (CRBA) stays invertible for dynamics code."""
+    import pinocchio as pin
+
+    from kinpred.skeleton.urdf import urdf_xml
+
+    skeleton = random_hhi_skeleton(np.random.default_rng(8))
+    model = pin.buildModelFromXML(urdf_xml(skeleton, "subject"), pin.JointModelFreeFlyer())
+    data = model.createData()
+    assert model.nq == 7 + 60 and model.nv == 6 + 60
+    intermediate = model.inertias[model.getJointId("LeftArm_z")]  # carries the massless LeftArm_z_link
+    assert intermediate.mass == 0.0
+    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+    q[3:7] = [0.0, 0.0, 0.0, 1.0]
+    mass_matrix = pin.crba(model, data, q)
+    mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+    assert np.linalg.eigvalsh(mass_matrix).min() > 0
