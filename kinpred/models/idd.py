@@ -44,6 +44,7 @@ class IDDConfig:
 
     Paper (HHI-Assist, official code): 4 blocks, 64 channels, 8 heads, feed-forward 64, step embedding 128,
     frame embedding 128, feature embedding 16, cosine schedule, T = 50, ε-prediction, scalar tokens, frames.
+    prediction: what the network outputs, "eps" (the paper) or "x0" (ε derived from it for the sampler).
     """
 
     blocks: int = 2
@@ -288,7 +289,8 @@ class IDD(Predictor):
         return copy_observed(z, window, observed_mask)
 
     def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
-        """ε-MSE on the unobserved entries ("frames") or on all DCT coefficients ("dct"), at a random step."""
+        """The "diffusion" loss at a random step: MSE of ε̂ (prediction="eps") or of x̂_0 ("x0") on the
+        unobserved entries ("frames") or on all DCT coefficients ("dct")."""
         check_window(window, observed_mask, self.agents, self.dim)
         condition, side_mask, held = self._prepare(window, observed_mask)
         x0 = window if held is None else self._dct(window - held)
