@@ -93,9 +93,15 @@ def _export_prediction(args) -> int:
     from kinpred.training.run import BASELINES
 
     config = _export_config(args)
+    try:
+        device = torch.device(args.device)
+    except RuntimeError:
+        raise KinpredError(f"unknown device {args.device!r}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise KinpredError(f"--device {args.device} asked for, but CUDA is not available")
     take = find_take(index_dataset(args.data).takes, args.take, args.data)
-    predictor = (baseline_run(args.run, device=args.device) if args.run in BASELINES and not Path(args.run).is_dir()
-                 else load_run(args.run, args.device))
+    predictor = (baseline_run(args.run, device=device) if args.run in BASELINES and not Path(args.run).is_dir()
+                 else load_run(args.run, device))
     p = predictor.protocol
     protocol = Protocol(take.fps, p.fps, p.observed, p.future, p.stride)
     cg, cr = load_take(args.data, take, protocol)
