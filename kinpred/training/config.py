@@ -61,7 +61,8 @@ class RepresentationConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation. milestones are fractions of ``epochs`` at which the learning rate is multiplied by gamma."""
+    """Optimisation. milestones are fractions of ``epochs`` at which the learning rate is multiplied by gamma;
+    validation runs every ``val_every`` epochs. (No loader workers: windows are gathered from memory.)"""
 
     epochs: int = 50
     batch_size: int = 256
@@ -71,7 +72,6 @@ class TrainConfig:
     gamma: float = 0.1
     grad_clip: float = 1.0
     val_every: int = 1
-    num_workers: int = 0
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,6 @@ _RANGES = {
     ("train", "gamma"): (lambda v: v > 0, "positive"),
     ("train", "grad_clip"): (lambda v: v > 0, "positive"),
     ("train", "val_every"): (lambda v: v >= 1, "at least 1"),
-    ("train", "num_workers"): (lambda v: v >= 0, "non-negative"),
     ("sample", "steps"): (lambda v: v >= 1, "at least 1"),
     ("sample", "samples"): (lambda v: v >= 1, "at least 1"),
 }
