@@ -45,7 +45,7 @@ def test_export_run_writes_four_files_per_agent_and_replays_the_observed_frames(
 @pytest.mark.parametrize("argv, message", [
     (["--run", "const_vel", "--take", TAKE], "--run needs --data"),
     (["--run", "const_vel", "--data", "{root}", "--take", "No such take"], "no take"),
-    (["--run", "const_vel", "--data", "{root}", "--take", TAKE, "--at", "0.2"], "--at must be between"),
+    (["--run", "const_vel", "--data", "{root}", "--take", TAKE, "--at", "0.2"], "must be between"),
     (["--take", TAKE], "only go with --run"),
 ])
 def test_export_run_bad_arguments_exit_2_with_one_line(dataset, tmp_path, capsys, argv, message):

@@ -69,26 +69,11 @@ def _export_bvh(args) -> int:
     return 0
 
 
-def find_take(takes: list, name: str, data: Path):
-    """The take called ``name`` (or ``PAIR/NAME``) among ``takes``; KinpredError if none or several."""
-    pair, _, take_name = name.rpartition("/")
-    found = [t for t in takes if t.take == take_name and (not pair or t.pair == pair)]
-    if len(found) == 1:
-        return found[0]
-    if not found:
-        close = ", ".join(sorted({f"{t.pair}/{t.take}" for t in takes if take_name.lower() in t.take.lower()})[:5])
-        raise KinpredError(f"no take {name!r}" + (f" (similar: {close})" if close else ""), path=data)
-    raise KinpredError(f"take {name!r} is in several pairs ({', '.join(t.pair for t in found)}); "
-                       "write PAIR/TAKE", path=data)
-
-
 def _export_prediction(args) -> int:
     import torch
 
-    from kinpred.data import index_dataset, load_take
-    from kinpred.data.protocol import Protocol
-    from kinpred.export import AgentInfo, export_prediction
-    from kinpred.skeleton.bvh import read_bvh_header
+    from kinpred.data import index_dataset
+    from kinpred.export.take import export_take_prediction, find_take
     from kinpred.training import baseline_run, load_run
     from kinpred.training.run import BASELINES
 
@@ -102,28 +87,7 @@ def _export_prediction(args) -> int:
     take = find_take(index_dataset(args.data).takes, args.take, args.data)
     predictor = (baseline_run(args.run, device=device) if args.run in BASELINES and not Path(args.run).is_dir()
                  else load_run(args.run, device))
-    p = predictor.protocol
-    protocol = Protocol(take.fps, p.fps, p.observed, p.future, p.stride)
-    cg, cr = load_take(args.data, take, protocol)
-    frames = cg.positions.shape[0]
-    end = frames // 2 if args.at is None else round(args.at * protocol.fps)
-    if not protocol.observed <= end <= frames:
-        raise KinpredError(f"--at must be between {protocol.observed / protocol.fps:g} s and "
-                           f"{frames / protocol.fps:g} s for take {take.take!r}, got {end / protocol.fps:g}")
-    # The model reads only the observed frames; future frames past the take's end repeat its last one.
-    window = torch.clamp(torch.arange(end - protocol.observed, end + protocol.future), max=frames - 1)
-    observed = [state.frames(slice(end - protocol.observed, end)) for state in (cg, cr)]
-    batch = [_batched(state.frames(window)) for state in (cg, cr)]
-    futures = [_unbatched(state) for state in predictor.predict(*batch)]
-
-    subjects = take.pair.split("-") if take.pair.count("-") == 1 else [take.pair + "-cg", take.pair + "-cr"]
-    skeletons, infos = [], []
-    for role, subject, state, file in zip(("cg", "cr"), subjects, (cg, cr), (take.cg_file, take.cr_file)):
-        header_skeleton = read_bvh_header(args.data / file)[0]
-        skeletons.append(header_skeleton.with_offsets(state.offsets.double().numpy()))
-        infos.append(AgentInfo(subject, role, predictor.name, predictor.representation, protocol.fps,
-                               (end - protocol.observed) / protocol.fps, f"{take.pair}_{take.take}"))
-    return _report(export_prediction(observed, futures, skeletons, infos, args.out, config), args)
+    return _report(export_take_prediction(predictor, args.data, take, args.out, args.at, config), args)
 
 
 def _export_config(args):
@@ -209,20 +173,3 @@ def _report(exports: list, args) -> int:
             print(f"kinpred export: validation failed for {export.json}: {sidecar['validation']}", file=sys.stderr)
     return 1 if failed else 0
 
-
-def _batched(state):
-    """(T, ...) -> (1, T, ...)."""
-    from kinpred.skeleton.skeleton import AgentState
-
-    add = lambda t: None if t is None else t[None]  # noqa: E731
-    return AgentState(add(state.positions), add(state.root_translation), add(state.local_rotations),
-                      add(state.offsets))
-
-
-def _unbatched(state):
-    """(1, F, ...) -> (F, ...)."""
-    from kinpred.skeleton.skeleton import AgentState
-
-    drop = lambda t: None if t is None else t[0]  # noqa: E731
-    return AgentState(drop(state.positions), drop(state.root_translation), drop(state.local_rotations),
-                      drop(state.offsets))
