@@ -90,10 +90,11 @@ def test_build_model_rejects_unknown_names_and_wrong_configs():
 
 @pytest.mark.parametrize("tokens", ["scalar", "joint"])
 @pytest.mark.parametrize("interaction", [True, False])
-@pytest.mark.parametrize("time_basis", ["frames", "dct"])
-def test_idd_shapes_and_observed_entries(tokens, interaction, time_basis):
+@pytest.mark.parametrize("time_basis,prediction", [("frames", "eps"), ("dct", "x0")])
+def test_idd_shapes_and_observed_entries(tokens, interaction, time_basis, prediction):
     torch.manual_seed(0)
-    config = IDDConfig(tokens=tokens, interaction=interaction, time_basis=time_basis, **TINY)
+    config = IDDConfig(tokens=tokens, interaction=interaction, time_basis=time_basis, prediction=prediction,
+                       **TINY)
     model = build_model("idd", config, D, SLICES, O, F)
     window = torch.randn(3, T, A, D)
     mask = plain(3).clone()
@@ -105,6 +106,7 @@ def test_idd_shapes_and_observed_entries(tokens, interaction, time_basis):
     step.losses["diffusion"].backward()
     assert torch.equal(step.estimate[mask], window[mask])
     model.eval()
+    torch.nn.init.normal_(model.denoiser.output_projection.weight, std=0.1)   # (zero at first: x̂_0 = 0)
     for sampler in ("ddim", "ddpm"):
         prediction = model.predict(window, mask, samples=4, steps=3, sampler=sampler)
         assert prediction.shape == (3, 4, T, A, D) and torch.isfinite(prediction).all()
@@ -126,9 +128,9 @@ def test_tcd_ignores_the_partner_and_idd_does_not(time_basis):
     changed = window.clone()
     changed[:, :O, 1] += 1.0                      # a different care receiver
     mask = plain(2)
-    tcd = IDDConfig(interaction=False, time_basis=time_basis, **TINY)
+    tcd = IDDConfig.fast(interaction=False, time_basis=time_basis, **TINY)
     torch.testing.assert_close(_cg_prediction(tcd, window, mask), _cg_prediction(tcd, changed, mask))
-    idd = IDDConfig(interaction=True, time_basis=time_basis, **TINY)
+    idd = IDDConfig.fast(interaction=True, time_basis=time_basis, **TINY)
     assert (_cg_prediction(idd, window, mask) - _cg_prediction(idd, changed, mask)).abs().max() > 1e-4
 
 
@@ -153,9 +155,8 @@ def _train(model, window, mask, loss_names, steps, lr):
 def test_idd_overfits_a_handful_of_smooth_windows(time_basis):
     torch.manual_seed(0)
     windows, mask = smooth_windows(4), plain(4)
-    config = IDDConfig(blocks=2, channels=32, heads=4, ff=32, step_embedding=32, frame_embedding=32,
-                       feature_embedding=8, dropout=0.0, time_basis=time_basis, dct_coefficients=8,
-                       prediction="x0")
+    config = IDDConfig.fast(channels=32, heads=4, ff=32, step_embedding=32, frame_embedding=32,
+                            feature_embedding=8, dropout=0.0, time_basis=time_basis, dct_coefficients=8)
     model = build_model("idd", config, D, SLICES, O, F)
     initial, final = _train(model, windows, mask, ["diffusion"], steps=200, lr=3e-3)
     assert final < 0.1 * initial
@@ -193,7 +194,7 @@ def test_every_learned_model_runs_on_every_representation(representation):
     rep = get_representation(representation)
     window = torch.randn(2, T, A, rep.dim)
     mask = plain(2)
-    configs = {"idd": IDDConfig(**TINY), "simlpe": SiMLPeConfig(blocks=2)}
+    configs = {"idd": IDDConfig.fast(**TINY), "simlpe": SiMLPeConfig(blocks=2)}
     for name, config in configs.items():
         model = build_model(name, config, rep.dim, rep.token_slices, O, F)
         step = model.training_step(window, mask)

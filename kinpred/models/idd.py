@@ -40,14 +40,14 @@ from kinpred.models.diffusion import SAMPLERS, NoiseSchedule
 
 @dataclass
 class IDDConfig:
-    """IDD hyper-parameters. The defaults are the fast CPU configuration; ``IDDConfig.paper()`` is the paper's.
+    """IDD hyper-parameters. The defaults are the paper's model (HHI-Assist and its official code);
+    ``IDDConfig.fast()`` is kinpred's default for CPUs (configs/idd.toml).
 
-    Paper (HHI-Assist, official code): 4 blocks, 64 channels, 8 heads, feed-forward 64, step embedding 128,
-    frame embedding 128, feature embedding 16, cosine schedule, T = 50, ε-prediction, scalar tokens, frames.
-    prediction: what the network outputs, "eps" (the paper) or "x0" (ε derived from it for the sampler).
+    tokens: "scalar" (paper) | "joint"; interaction: False = TCD; time_basis: "frames" (paper) | "dct" with
+    dct_coefficients; prediction: what the network outputs, "eps" (paper) or "x0" (ε derived from it).
     """
 
-    blocks: int = 2
+    blocks: int = 4
     channels: int = 64
     heads: int = 8
     ff: int = 64
@@ -56,18 +56,19 @@ class IDDConfig:
     feature_embedding: int = 16
     schedule: str = "cosine"
     steps: int = 50
-    tokens: str = "joint"
+    tokens: str = "scalar"
     interaction: bool = True
-    time_basis: str = "dct"
+    time_basis: str = "frames"
     dct_coefficients: int = 16
     prediction: str = "eps"
     dropout: float = 0.1
 
     @classmethod
-    def paper(cls, **overrides) -> "IDDConfig":
-        """The configuration that reproduces the paper's model."""
-        paper = dict(blocks=4, channels=64, tokens="scalar", time_basis="frames")
-        return cls(**{**paper, **overrides})
+    def fast(cls, **overrides) -> "IDDConfig":
+        """kinpred's default: joint tokens, 16 DCT coefficients, 2 blocks, x0-prediction (chosen by measurement;
+        see the README's Models section)."""
+        fast = dict(blocks=2, tokens="joint", time_basis="dct", dct_coefficients=16, prediction="x0")
+        return cls(**{**fast, **overrides})
 
     def validate(self, frames: int) -> None:
         if self.tokens not in ("joint", "scalar"):
