@@ -1,5 +1,6 @@
-"""``kinpred export --run ... --data ... --take ...`` end to end on a tiny written take (Const-Vel baseline,
-a position model, so the export goes through IK), checked against scipy reference positions."""
+"""``kinpred export --run / --prediction`` end to end on a tiny written take, checked against scipy reference
+positions: the Zero-Vel baseline (a position model, so the export goes through IK) and a tiny trained rot6d
+run (an angle model)."""
 
 import json
 
@@ -23,15 +24,15 @@ def dataset(tmp_path_factory):
 def test_export_run_writes_four_files_per_agent_and_replays_the_observed_frames(dataset, tmp_path, capsys):
     root, written = dataset
     out = tmp_path / "export"
-    assert main(["export", "--run", "const_vel", "--data", str(root), "--take", f"AA-RM/{TAKE}", "--at", "1.5",
-                 "--out", str(out), "--ik-iterations", "30"]) == 0
+    assert main(["export", "--run", "zero_vel", "--data", str(root), "--take", f"AA-RM/{TAKE}", "--at", "1.5",
+                 "--out", str(out)]) == 0
     stem = "AA-RM_ChairSideAssist_Take_1_2023-07-26"
     for role, subject, person in (("cg", "AA", written[0]), ("cr", "RM", written[1])):
         files = {suffix: out / f"{stem}_{role}_{subject}{suffix}"
                  for suffix in (".urdf", ".motion.csv", ".bvh", ".json")}
         assert all(path.is_file() for path in files.values())
         sidecar = json.loads(files[".json"].read_text())
-        assert sidecar["fitted"] is True and sidecar["representation"] == "position" and sidecar["model"] == "const_vel"
+        assert sidecar["fitted"] is True and sidecar["representation"] == "position" and sidecar["model"] == "zero_vel"
         assert sidecar["role"] == role and sidecar["subject"] == subject and sidecar["fps"] == 24.0
         assert sidecar["observed_frames"] == 24 and sidecar["predicted_frames"] == 24
         assert sidecar["start_time_s"] == pytest.approx(0.5) and sidecar["validation"]["passed"]
@@ -39,6 +40,9 @@ def test_export_run_writes_four_files_per_agent_and_replays_the_observed_frames(
         # Observed frames: 120 -> 24 fps is every 5th source frame; frames 0.5 s .. 1.5 s of the take.
         reference = reference_positions(person)[60:180:5]
         np.testing.assert_allclose(replayed[:24], reference, atol=1e-5, rtol=0)
+        # Zero-Vel holds the last observed pose, which the IK must find again from its warm start.
+        np.testing.assert_allclose(replayed[24:], np.broadcast_to(reference[-1], (24, 21, 3)), atol=1e-5, rtol=0)
+        assert sidecar["ik"]["residual_mm"]["max"] < 1e-2
     assert "IK residual" in capsys.readouterr().out
 
 
@@ -64,7 +68,7 @@ def angle_run(tmp_path_factory):
     from kinpred.training.trainer import train_on_windows
     from test_training import smooth_windows, tiny_config
 
-    windows = smooth_windows()
+    windows = smooth_windows(takes=1, frames=16)  # three windows: training cost is not what is tested
     config = dataclasses.replace(tiny_config(epochs=1), representation=RepresentationConfig(name="rot6d"))
     return train_on_windows(config, windows, windows, tmp_path_factory.mktemp("run"), device="cpu", progress=False)
 

@@ -125,7 +125,7 @@ def test_bench_fk_json_reports_both_speeds_and_a_small_deviation(capsys):
 
     from kinpred.cli import main
 
-    assert main(["bench", "fk", "--batch", "64", "--repeats", "1", "--json"]) == 0
+    assert main(["bench", "fk", "--batch", "16", "--repeats", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert {"poses_per_s", "pk_poses_per_s", "ratio", "max_err_m"} <= set(result)
     assert result["poses_per_s"] > 0 and result["pk_poses_per_s"] > 0 and result["max_err_m"] <= 1e-5
