@@ -17,12 +17,21 @@ def register(subparsers) -> None:
     parser.add_argument("--max-eval-windows", type=int, default=None,
                         help="override the demo plan's random evaluation subset")
     parser.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: torch's choice; 1 is faster on a busy machine)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
+    import torch
+
+    from kinpred.errors import KinpredError
     from kinpred.evaluation.demo import DemoSettings, run_demo
 
+    if args.threads is not None:
+        if args.threads < 1:
+            raise KinpredError("--threads must be at least 1")
+        torch.set_num_threads(args.threads)
     settings = DemoSettings(preset=args.preset, epochs=args.epochs, max_train_windows=args.max_train_windows,
                             max_eval_windows=args.max_eval_windows, device=args.device)
     outcome = run_demo(args.out, settings)

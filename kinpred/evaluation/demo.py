@@ -14,12 +14,15 @@ Each stage reuses what an earlier demo left in ``<out>`` (the data, finished run
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from kinpred.data.index import MANIFEST_NAME
+from kinpred.data.synth import PRESETS, generate_dataset
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
@@ -30,13 +33,14 @@ DEMO_PLAN = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "d
 
 @dataclass(frozen=True)
 class DemoSettings:
-    """preset: the generator preset; epochs, max_train_windows: override the CPU configs' (None: theirs);
-    max_eval_windows: override the plan's evaluation subset (None: the plan's)."""
+    """preset: the generator preset; epochs, max_train_windows, max_val_windows: override the plan's (None:
+    the plan's or the CPU configs'); max_eval_windows: override the plan's evaluation subset."""
 
     preset: str = "demo"
     seed: int = 0
     epochs: int | None = None
     max_train_windows: int | None = None
+    max_val_windows: int | None = None
     max_eval_windows: int | None = None
     device: str = "cpu"
     plan: Path = DEMO_PLAN
@@ -54,11 +58,22 @@ def _stage(number: int, text: str, progress: bool) -> None:
         print(f"[demo {number}/5] {text}", flush=True)
 
 
+def claim_out_dir(out_dir: Path, preset: str, seed: int) -> None:
+    """Mark ``out_dir`` as a demo of (preset, seed) in ``demo.json``, so that a later demo with other data
+    never reuses its dataset or runs; a folder marked for other data is an error."""
+    marker, wanted = out_dir / "demo.json", {"preset": preset, "seed": seed}
+    if marker.is_file():
+        found = json.loads(marker.read_text())
+        if found != wanted:
+            raise KinpredError(f"this folder holds the demo of preset {found.get('preset')!r}, seed "
+                               f"{found.get('seed')}; choose another --out or remove it", path=out_dir)
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps(wanted) + "\n")
+
+
 def demo_dataset(data_dir: Path, preset: str, seed: int, progress: bool) -> Path:
     """The generated dataset at ``data_dir``, generated unless an earlier demo left one there."""
-    from kinpred.data.index import MANIFEST_NAME
-    from kinpred.data.synth import generate_dataset
-
     if not (data_dir / MANIFEST_NAME).is_file():
         generate_dataset(data_dir, preset, seed=seed, progress=progress)
     return data_dir
@@ -136,10 +151,12 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
         raise KinpredError("the demo plan is missing (kinpred demo runs from a clone of the repository)",
                            path=settings.plan)
     plan = load_plan(settings.plan)
-    overrides = {key: value for key, value in (("epochs", settings.epochs),
-                                               ("max_train_windows", settings.max_train_windows),
-                                               ("max_eval_windows", settings.max_eval_windows)) if value is not None}
+    overrides = {key: getattr(settings, key) for key in ("epochs", "max_train_windows", "max_val_windows",
+                                                         "max_eval_windows") if getattr(settings, key) is not None}
     plan = dataclasses.replace(plan, seed=settings.seed, **overrides)
+    if settings.preset not in PRESETS:
+        raise KinpredError(f"unknown preset {settings.preset!r}; expected one of {', '.join(PRESETS)}")
+    claim_out_dir(out_dir, settings.preset, settings.seed)
     _stage(1, f"dataset: generating preset {settings.preset!r} into {out_dir / 'data'} (reused if present)",
            progress)
     data_dir = demo_dataset(out_dir / "data", settings.preset, settings.seed, progress)

@@ -9,6 +9,7 @@ A plan is a TOML file::
     batch_size = 256          # evaluation batch
     epochs = 3                # optional: overrides every run config's train.epochs
     max_train_windows = 4000  # optional: overrides every run config's data.max_train_windows
+    max_val_windows = 64      # optional: overrides every run config's data.max_val_windows
     animate = "IDD 6D + FK"   # optional: the entry whose prediction the GIF shows
 
     [protocol]                # the evaluation windows (kinpred.data.Protocol fields; defaults: the paper's)
@@ -80,6 +81,7 @@ class Plan:
     batch_size: int = 256
     epochs: int | None = None
     max_train_windows: int | None = None
+    max_val_windows: int | None = None
     animate: str | None = None
     protocol: dict = dataclasses.field(default_factory=dict)
     path: Path | None = None
@@ -88,7 +90,7 @@ class Plan:
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
-               "epochs": int, "max_train_windows": int, "animate": str, "protocol": dict, "defaults": dict,
+               "epochs": int, "max_train_windows": int, "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict,
                "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
@@ -166,16 +168,15 @@ def evaluation_protocol(plan: Plan):
 
 
 def entry_config(entry: PlanEntry, plan: Plan):
-    """The entry's RunConfig with the plan's overrides (epochs, max_train_windows) applied."""
+    """The entry's RunConfig with the plan's overrides (epochs, max_train_windows, max_val_windows) applied."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
     if plan.epochs is not None:
         config = dataclasses.replace(config, train=dataclasses.replace(config.train, epochs=plan.epochs))
-    if plan.max_train_windows is not None:
-        config = dataclasses.replace(config, data=dataclasses.replace(
-            config.data, max_train_windows=plan.max_train_windows))
-    return config
+    data = {key: getattr(plan, key) for key in ("max_train_windows", "max_val_windows")
+            if getattr(plan, key) is not None}
+    return dataclasses.replace(config, data=dataclasses.replace(config.data, **data)) if data else config
 
 
 def _is_finished(run_dir: Path, config) -> bool:
