@@ -124,10 +124,11 @@ class TokenLinear(nn.Module):
             nn.init.zeros_(self.weight)
             nn.init.zeros_(self.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.weight.shape[0] == 1:
-            return x @ self.weight[0] + self.bias[0]
-        return torch.einsum("...kw,kwo->...ko", x, self.weight) + self.bias
+    def forward(self, x: torch.Tensor, rows: slice = slice(None), bias: bool = True) -> torch.Tensor:
+        """x (..., K, W) times the weight's ``rows`` (x is that part of the input), plus the bias if asked."""
+        weight = self.weight[:, rows]
+        out = x @ weight[0] if weight.shape[0] == 1 else torch.einsum("...kw,kwo->...ko", x, weight)
+        return out + self.bias if bias else out
 
 
 class ResidualBlock(nn.Module):
@@ -160,8 +161,8 @@ class ResidualBlock(nn.Module):
 
 
 class Denoiser(nn.Module):
-    """ε̂ (B, L, A, D) from the condition, the noisy input (both (B, L, A, D)), the mask side channel (B, L, A)
-    and the diffusion step t (B,)."""
+    """The network's output (B, L, A, D) from the noisy input (B, L, A, D) and the diffusion step t (B,), given
+    the condition (B, L, A, D) and the mask side channel (B, L, A) through ``encode_condition``."""
 
     def __init__(self, config: IDDConfig, dim: int, token_slices: Sequence[slice], positions: int, agents: int):
         super().__init__()
@@ -220,14 +221,24 @@ class Denoiser(nn.Module):
             terms.append(term.flatten(1, 2))
         return terms
 
-    def forward(self, condition: torch.Tensor, noisy: torch.Tensor, side_mask: torch.Tensor,
-                t: torch.Tensor) -> torch.Tensor:
+    def encode_condition(self, condition: torch.Tensor, side_mask: torch.Tensor):
+        """What stays fixed over the sampling steps: the condition's share of the input projection
+        (B, A, K_a, L, C), bias included, and the per-block side terms."""
+        width = self.token_index.shape[1]
+        tokens = self.to_tokens(condition).transpose(-2, -3)
+        share = self.input_projection(tokens, rows=slice(0, width)).transpose(-2, -3)
+        return share, self.side_terms(side_mask)
+
+    def forward(self, noisy: torch.Tensor, t: torch.Tensor, encoded) -> torch.Tensor:
+        """ε̂ or x̂_0 (B, L, A, D) from noisy (B, L, A, D), t (B,) and ``encode_condition``'s output."""
         b, l, a, _ = noisy.shape
-        tokens = torch.cat([self.to_tokens(condition), self.to_tokens(noisy)], dim=-1)
-        h = torch.relu(self.input_projection(tokens.transpose(-2, -3)).transpose(-2, -3))  # (B, A, K_a, L, C)
+        condition_share, sides = encoded
+        width = self.token_index.shape[1]
+        tokens = self.to_tokens(noisy).transpose(-2, -3)
+        noisy_share = self.input_projection(tokens, rows=slice(width, None), bias=False).transpose(-2, -3)
+        h = torch.relu(condition_share + noisy_share)                        # (B, A, K_a, L, C)
         k = h.shape[2]
         step = self.step_embedding(t)
-        sides = self.side_terms(side_mask)
         if self.config.interaction:
             h = h.flatten(1, 2)                                               # (B, A·K_a, L, C)
         else:                                                                 # TCD: one agent per sequence
@@ -275,10 +286,10 @@ class IDD(Predictor):
     def _dct(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("lt,btad->blad", self.dct, x)
 
-    def _denoise(self, x_t, t, condition, side_mask, observed_mask) -> tuple[torch.Tensor, torch.Tensor]:
+    def _denoise(self, x_t, t, encoded, observed_mask) -> tuple[torch.Tensor, torch.Tensor]:
         """(ε̂, x̂_0) at step t (B,), whichever of the two the network predicts."""
         noisy = x_t * (~observed_mask)[..., None] if self.config.time_basis == "frames" else x_t
-        out = self.denoiser(condition, noisy, side_mask, t)
+        out = self.denoiser(noisy, t, encoded)
         if self.config.prediction == "eps":
             return out, self.schedule.x0_from_eps(x_t, t, out)
         return self.schedule.eps_from_x0(x_t, t, out), out
@@ -300,7 +311,8 @@ class IDD(Predictor):
         t = torch.randint(0, self.schedule.steps, (window.shape[0],), device=window.device)
         noise = torch.randn_like(x0)
         x_t = self.schedule.add_noise(x0, t, noise)
-        eps, x0_hat = self._denoise(x_t, t, condition, side_mask, observed_mask)
+        encoded = self.denoiser.encode_condition(condition, side_mask)
+        eps, x0_hat = self._denoise(x_t, t, encoded, observed_mask)
         if held is None:
             loss_mask = (~observed_mask)[..., None].expand_as(x0)
         else:
@@ -329,7 +341,8 @@ class IDD(Predictor):
         shape = condition.shape
         x_T = torch.randn(shape, generator=generator, device=window.device, dtype=window.dtype)
         bound = torch.where(torch.isfinite(self.x0_bound), self.x0_bound, math.inf)   # untrained: no clip
-        z = SAMPLERS[sampler](lambda x, t: self._denoise(x, t, condition, side_mask, observed_mask)[0],
+        encoded = self.denoiser.encode_condition(condition, side_mask)       # once for all steps
+        z = SAMPLERS[sampler](lambda x, t: self._denoise(x, t, encoded, observed_mask)[0],
                               self.schedule, x_T, steps=steps, generator=generator,
                               clip_x0=lambda x0: x0.clamp(-bound, bound))
         return self._to_window(z, window, observed_mask, held).view(b, samples, *window.shape[1:])
