@@ -302,3 +302,30 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
     assert float(off["link_length"]) < 1e-5  # angles decoded by FK keep the subject's link lengths
     assert torch.isclose(off["loss"], off["fk_position"] + 2 * off["geodesic"] + 3 * off["feature_velocity"]
                          + 4 * off["link_length"])
+
+
+def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(tmp_path):
+    windows = smooth_windows()
+    config = tiny_config(epochs=1)
+    config = dataclasses.replace(config, data=dataclasses.replace(config.data, delayed=True, delay_s=0.125))
+    run = load_run(train_on_windows(config, windows, None, tmp_path / "run", device="cpu", progress=False))
+    assert run.delay_frames == 3
+    cg, cr = windows.get(torch.arange(4))
+    observed = PROTOCOL.observed
+
+    def shifted(state, frames: slice):
+        """The state with its positions moved 10 cm along x over ``frames``."""
+        positions, root = state.positions.clone(), state.root_translation.clone()
+        positions[:, frames, :, 0] += 0.1
+        root[:, frames, 0] += 0.1
+        return dataclasses.replace(state, positions=positions, root_translation=root)
+
+    def cg_prediction(cr_state, delayed):
+        torch.manual_seed(0)
+        return run.predict(cg, cr_state, delayed=delayed)[0].positions
+
+    partner_next = shifted(cr, slice(observed, observed + 3))
+    partner_later = shifted(cr, slice(observed + 3, None))
+    assert not torch.allclose(cg_prediction(partner_next, True), cg_prediction(cr, True))
+    assert torch.equal(cg_prediction(partner_later, True), cg_prediction(cr, True))
+    assert torch.equal(cg_prediction(partner_next, False), cg_prediction(cr, False))

@@ -32,8 +32,12 @@ def register(subparsers) -> None:
 def run(args) -> int:
     config = load_config(args.config)
     out = args.out if args.out is not None else Path("runs") / config.name
-    run_dir = train(config, args.data, out, device=args.device, epochs=args.epochs, resume=args.resume,
-                    progress=not args.no_progress)
+    try:
+        run_dir = train(config, args.data, out, device=args.device, epochs=args.epochs, resume=args.resume,
+                        progress=not args.no_progress)
+    finally:
+        if torch.distributed.is_initialized():  # under torchrun
+            torch.distributed.destroy_process_group()
     if int(os.environ.get("RANK", "0")) == 0:
         print(f"trained {config.name}: {run_dir}")
     return 0
