@@ -55,33 +55,40 @@ PROBE_FRAMES = (1, 3, 5, 9)
 
 
 def _probe_inputs(cg, cr, observed: int):
-    """Per agent (CG, CR): (B, K) own features and (B, K) partner features, and (B, F, J, 3) future targets.
+    """Per agent (CG, CR): (B, K) features and (B, F, J, 3) future targets, each agent in its own frame.
 
-    States are in the canonical frame of the CG at the last observed frame. Features: pelvis-relative
-    joints and pelvis positions at PROBE_FRAMES; targets: future pelvis-relative joints.
+    Each agent is seen in its own canonical frame at the last observed frame (its heading normalized, the
+    floor under its pelvis at the origin), so a pose means the same whatever the maneuver. Features:
+    pelvis-relative joints and pelvis positions at PROBE_FRAMES; targets: future pelvis-relative joints.
+    Returns own features, partner features (the partner's own, listed per agent), targets, last poses.
     """
     import torch
 
     from kinpred.representations.frame import canonical_transform
 
-    transform = canonical_transform(cg, observed - 1)
-    states = [transform.apply(state).positions for state in (cg, cr)]
     frames = [observed - k for k in PROBE_FRAMES]
-    features = []
-    for positions in states:
+
+    def features(positions):
         seen = positions[:, frames]
-        features.append(torch.cat([(seen - seen[..., :1, :]).flatten(1), seen[..., 0, :].flatten(1)], dim=1))
-    targets = [positions[:, observed:] for positions in states]
-    last = [positions[:, observed - 1:observed] for positions in states]
-    return features, targets, last
+        return torch.cat([(seen - seen[..., :1, :]).flatten(1), seen[..., 0, :].flatten(1)], dim=1)
+
+    own, partner, targets, last = [], [], [], []
+    for agent, other in ((cg, cr), (cr, cg)):
+        mine = canonical_transform(agent, observed - 1).apply(agent).positions
+        theirs = canonical_transform(other, observed - 1).apply(other).positions
+        own.append(features(mine))
+        partner.append(features(theirs))
+        targets.append(mine[:, observed:])
+        last.append(mine[:, observed - 1:observed])
+    return own, partner, targets, last
 
 
 def partner_information(data_dir: str | Path, train_split: str = "train", test_split: str = "test",
-                        ridge: float = 1e-3) -> dict:
+                        ridge: float = 1e-2, max_windows: int = 20000) -> dict:
     """How much the partner's past helps predict an agent's future, measured with a linear probe.
 
     Ridge regressions from the observed second (PROBE_FRAMES) to each agent's future pelvis-relative
-    pose change, fitted on ``train_split`` and scored on ``test_split``: {"CG": {"own": mm, "own+partner":
+    pose change, fitted on ``train_split`` and scored on ``test_split`` (at most ``max_windows`` each): {"CG": {"own": mm, "own+partner":
     mm}, "CR": {...}}, MPJPE averaged over the future frames (kinpred.evaluation.metrics).
     """
     import torch
@@ -91,24 +98,28 @@ def partner_information(data_dir: str | Path, train_split: str = "train", test_s
 
     def arrays(split):
         windows = load_windows(data_dir, split, progress=False)
-        cg, cr = windows.get(torch.arange(len(windows)))
+        # An evenly spaced subset keeps memory bounded on the full preset.
+        chosen = torch.linspace(0, len(windows) - 1, min(len(windows), max_windows)).long()
+        cg, cr = windows.get(chosen)
         return _probe_inputs(cg.to(torch.float64), cr.to(torch.float64), windows.protocol.observed)
 
-    (train_x, train_y, train_last), (test_x, test_y, test_last) = arrays(train_split), arrays(test_split)
+    train, test = arrays(train_split), arrays(test_split)
     result = {}
     for agent, name in enumerate(("CG", "CR")):
         result[name] = {}
-        for label, inputs in (("own", [agent]), ("own+partner", [agent, 1 - agent])):
-            x_train = torch.cat([train_x[k] for k in inputs], dim=1)
-            x_test = torch.cat([test_x[k] for k in inputs], dim=1)
+        for label, use_partner in (("own", False), ("own+partner", True)):
+            def design(own, partner):
+                return torch.cat([own[agent], partner[agent]], dim=1) if use_partner else own[agent]
+            x_train, x_test = design(*train[:2]), design(*test[:2])
             mean, std = x_train.mean(0), x_train.std(0).clamp_min(1e-6)
             x_train, x_test = (x_train - mean) / std, (x_test - mean) / std
             x_train = torch.cat([x_train, torch.ones(len(x_train), 1, dtype=x_train.dtype)], dim=1)
             x_test = torch.cat([x_test, torch.ones(len(x_test), 1, dtype=x_test.dtype)], dim=1)
-            change = (pelvis_aligned(train_y[agent]) - pelvis_aligned(train_last[agent])).flatten(1)
+            (train_y, train_last), (test_y, test_last) = (train[2][agent], train[3][agent]), (test[2][agent], test[3][agent])
+            change = (pelvis_aligned(train_y) - pelvis_aligned(train_last)).flatten(1)
             gram = x_train.T @ x_train
             weights = torch.linalg.solve(gram + ridge * len(x_train) * torch.eye(len(gram), dtype=gram.dtype),
                                          x_train.T @ change)
-            predicted = pelvis_aligned(test_last[agent]) + (x_test @ weights).reshape(test_y[agent].shape)
-            result[name][label] = float(mpjpe_per_frame(predicted, test_y[agent]).mean())
+            predicted = pelvis_aligned(test_last) + (x_test @ weights).reshape(test_y.shape)
+            result[name][label] = float(mpjpe_per_frame(predicted, test_y).mean())
     return result

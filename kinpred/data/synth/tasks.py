@@ -44,6 +44,8 @@ class Liveliness:
 # amplitudes are calibrated so Zero-Vel / Const-Vel errors land near the paper's (see calibration.py).
 CAREGIVER = Liveliness(spine_deg=10.0, head_deg=13.0, sway_m=0.05, free_hand_m=0.2, held_hand_m=0.045)
 RECEIVER = Liveliness()
+# How strongly, while in contact, each agent's trunk follows the partner's own sway (see coupled_idle).
+IDLE_COUPLING = 1.0
 # (caregiver, receiver) liveliness of a take.
 Roles = tuple[Liveliness, Liveliness]
 
@@ -112,10 +114,34 @@ def time_of(signal: np.ndarray, times: np.ndarray, level: float) -> float:
     return float(times[min(index, len(times) - 1)])
 
 
-def idle_spine(rng: np.random.Generator, frames: int, fps: float, live: Liveliness, scale: float = 1.0) -> np.ndarray:
-    """(F, 4, 3) ZXY angles (radians) of idle sway of Spine, Spine1 (trunk) and Neck, Head (looking around)."""
-    amplitude = np.deg2rad(np.array([live.spine_deg, live.spine_deg, live.head_deg, live.head_deg]))[:, None]
-    return scale * amplitude * smooth_noise(rng, frames, fps, (4, 3), live.timescale_s)
+def idle_amplitude(live: Liveliness) -> np.ndarray:
+    """(4, 1) std (radians) of the idle sway of Spine, Spine1 (trunk) and Neck, Head (looking around)."""
+    return np.deg2rad(np.array([live.spine_deg, live.spine_deg, live.head_deg, live.head_deg]))[:, None]
+
+
+def idle_spine(rng: np.random.Generator, frames: int, fps: float, live: Liveliness) -> np.ndarray:
+    """(F, 4, 3) ZXY angles (radians) of one agent's idle sway on its own."""
+    return idle_amplitude(live) * smooth_noise(rng, frames, fps, (4, 3), live.timescale_s)
+
+
+def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Roles, coupling: float,
+                 lag_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 4, 3) idle spine angles of caregiver and receiver that are coupled while they hold each other.
+
+    Each agent sways on its own, and while in contact (``couple.reach`` for the caregiver, ``engage`` for
+    the receiver) its trunk also follows the partner's own sway ``lag_s`` later, scaled by ``coupling``:
+    pushed and pulled through the hands, and adjusting to what it feels. So part of each agent's near
+    future is the partner's past. The total std stays each agent's idle amplitude.
+    """
+    frames = len(couple.times)
+    own = [smooth_noise(rng, frames, fps, (4, 3), role.timescale_s) for role in live]
+    shift = int(round(lag_s * fps))
+    lagged = [np.concatenate([np.repeat(x[:1], shift, axis=0), x[:frames - shift]]) for x in own]
+    idle = []
+    for agent, contact in ((0, couple.reach), (1, couple.engage)):
+        weight = (coupling * contact)[:, None, None]
+        idle.append(idle_amplitude(live[agent]) * (own[agent] + weight * lagged[1 - agent]) / np.sqrt(1 + weight ** 2))
+    return idle[0], idle[1]
 
 
 def spine_angles(flexion: np.ndarray, idle: np.ndarray, look_up: float = 0.35) -> np.ndarray:
@@ -164,10 +190,12 @@ def standing_body(subject: Subject, feet: np.ndarray, foot_yaw: np.ndarray, yaw:
 
 
 def caregiver_body(cg: Subject, couple: Couple, feet: np.ndarray, foot_yaw: np.ndarray, target: np.ndarray,
-                   pull_back: float, rng: np.random.Generator, live: Liveliness, fps: float) -> BodyTargets:
+                   pull_back: float, idle: np.ndarray, rng: np.random.Generator, live: Liveliness,
+                   fps: float) -> BodyTargets:
     """The caregiver's trunk and legs: upright until it reaches, then leaning to keep ``target`` (F, 3)
-    (the middle of its contact points) in reach; leans back by ``pull_back`` (radians) while its pull
-    leads the receiver's progress."""
+    (the middle of its contact points) in reach; leans back by up to ``pull_back`` (radians) and shifts its
+    pelvis back while its pull leads the receiver's progress (the cue the receiver reacts to); ``idle``
+    (F, 4, 3) spine sway."""
     stance = feet.mean(axis=1)
     stance[:, 1] = 0.0
     yaw = np.unwrap(heading_towards(stance, target))
@@ -175,11 +203,12 @@ def caregiver_body(cg: Subject, couple: Couple, feet: np.ndarray, foot_yaw: np.n
     upright = stance.copy()
     upright[:, 1] = cg.standing_pelvis_height()
     lead = np.clip(couple.drive - couple.progress, 0.0, 1.0) * couple.reach
+    lead = lead / max(float(lead.max()), 1e-6)
     pelvis = lerp(upright, leaning, couple.reach) - facing(yaw) * (0.08 * lead)[:, None]
     flexion = couple.reach * flexion - live.maneuver * pull_back * lead
     frames = len(couple.times)
     sway = live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.3, 1.0])
-    return standing_body(cg, feet, foot_yaw, yaw, pelvis, flexion, idle_spine(rng, frames, fps, live), sway)
+    return standing_body(cg, feet, foot_yaw, yaw, pelvis, flexion, idle, sway)
 
 
 def finish_arms(style: str, cg_body: Pose, cr_body: Pose, cr_rest: np.ndarray, couple: Couple, near_side: str,
@@ -236,6 +265,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
     tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=3.1)
     couple = couple_signals(tl, fps)
+    cg_idle, cr_idle = coupled_idle(rng, couple, fps, live, IDLE_COUPLING, rng.uniform(0.2, 0.45))
     times, p = couple.times, couple.progress
     h = cr.height
     seat = rng.uniform(*CHAIR_SEAT_RANGE_M)
@@ -251,7 +281,8 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     pelvis[:, 0] = 0.0
     pelvis[:, 1] = lerp(seated[1], standing[1], smoothstep((p - 0.33) / 0.62))
     pelvis[:, 2] = lerp(seated[2], standing[2], smoothstep((p - 0.2) / 0.75))
-    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), rng, live[1], fps)
+    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), cr_idle,
+                              rng, live[1], fps)
     near_side = "Right"
     if style == "side":
         center = np.array([-rng.uniform(0.45, 0.65), 0.0, rng.uniform(0.0, 0.3)])
@@ -265,16 +296,18 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
     cg_feet = caregiver_steps(times, p, feet0, shift, rng)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
-                                            np.deg2rad(15.0 if style == "lever" else 6.0), rng, live[0], fps))
+                                            np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle, rng, live[0], fps))
     return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps)
 
 
 def seated_receiver(cr: Subject, times: np.ndarray, pelvis: np.ndarray, flexion: np.ndarray, feet: np.ndarray,
-                    foot_yaw: np.ndarray, rng: np.random.Generator, live: Liveliness, fps: float) -> Pose:
-    """The receiver's trunk and legs from a pelvis path (F, 3) and trunk flexion (F,), feet planted (2, 3)."""
+                    foot_yaw: np.ndarray, idle: np.ndarray, rng: np.random.Generator, live: Liveliness,
+                    fps: float) -> Pose:
+    """The receiver's trunk and legs from a pelvis path (F, 3), trunk flexion (F,) and idle spine sway
+    (F, 4, 3), feet planted (2, 3)."""
     frames = len(times)
     sway = 0.3 * live.sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live.timescale_s) * np.array([1.0, 0.2, 1.0])
-    body = BodyTargets(pelvis + sway, rot_x(0.45 * flexion), spine_angles(flexion, idle_spine(rng, frames, fps, live)),
+    body = BodyTargets(pelvis + sway, rot_x(0.45 * flexion), spine_angles(flexion, idle),
                        np.broadcast_to(feet, (frames, 2, 3)).copy(), rot_y(np.broadcast_to(foot_yaw, (frames, 2))),
                        np.broadcast_to(np.array([[0.2, 0.0, 1.0], [-0.2, 0.0, 1.0]]), (frames, 2, 3)).copy())
     return solve_body(cr, fit_pelvis_to_feet(cr, body))
@@ -286,6 +319,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     side assist or front (hug)."""
     tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=7.2)
     couple = couple_signals(tl, fps)
+    cg_idle, cr_idle = coupled_idle(rng, couple, fps, live, IDLE_COUPLING, rng.uniform(0.2, 0.45))
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
     lying = np.array([rng.uniform(-0.1, 0.1), BED_HEIGHT_M + 0.055 * h, -rng.uniform(0.3, 0.4)])
@@ -310,7 +344,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     foot_rotation = rot_y(foot_yaw) @ rot_x(np.deg2rad(-80.0) * (1.0 - swing))[:, None]
     # Knees up while lying, forward and up once sitting.
     knees = np.einsum("fij,sj->fsi", rotation, np.array([[0.2, 0.3, 1.0], [-0.2, 0.3, 1.0]])) + np.array([0, 0.8, 0])
-    angles = spine_angles(curl, idle_spine(rng, frames, fps, live[1]) * (0.2 + 0.8 * sit_up)[:, None, None])
+    angles = spine_angles(curl, cr_idle * (0.2 + 0.8 * sit_up)[:, None, None])
     cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
     near_side = "Right"
     center = np.array([lying[0] - rng.uniform(0.0, 0.25), 0.0, rng.uniform(0.32, 0.45)])
@@ -320,7 +354,8 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
     cg_feet = caregiver_steps(times, p, feet0, shift, rng)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
-                                            np.deg2rad(10.0 if style == "hug" else 5.0), rng, live[0], fps))
+                                            np.deg2rad(10.0 if style == "hug" else 5.0), cg_idle, rng, live[0],
+                                            fps))
     rest = resting_hands(cr_body, "chest" if style == "full" else "sides")
     return finish_arms(style, cg_body, cr_body, rest, couple, near_side, rng, live, fps)
 
@@ -331,6 +366,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     under the arms (full assist)."""
     tl = sample_timeline(rng, pull_s=7.0, before_s=1.5, after_s=3.0)
     couple = couple_signals(tl, fps)
+    cg_idle, cr_idle = coupled_idle(rng, couple, fps, live, IDLE_COUPLING, rng.uniform(0.2, 0.45))
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
     floor_pelvis = 0.065 * h
@@ -355,7 +391,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     # Knees forward and up: up while the legs lie along +Z or are drawn in, forward once standing.
     knees = np.broadcast_to(np.array([[0.2, 0.6, 1.0], [-0.2, 0.6, 1.0]]), (frames, 2, 3))
     # Lying, the head rests on the floor: little idle motion, chin slightly tucked.
-    idle = idle_spine(rng, frames, fps, live[1]) * (0.2 + 0.8 * sit_up)[:, None, None]
+    idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
     angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
     angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
     body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
@@ -364,7 +400,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     target = lean_target("axilla", cr_body, "Right")
     feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
     cg_feet = caregiver_steps(times, p, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng)
-    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0,
+    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0, cg_idle,
                                             rng, live[0], fps))
     rest = resting_hands(cr_body, "sides")
     return finish_arms("axilla", cg_body, cr_body, rest, couple, "Right", rng, live, fps)
