@@ -329,3 +329,13 @@ def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(tmp_
     assert not torch.allclose(cg_prediction(partner_next, True), cg_prediction(cr, True))
     assert torch.equal(cg_prediction(partner_later, True), cg_prediction(cr, True))
     assert torch.equal(cg_prediction(partner_next, False), cg_prediction(cr, False))
+
+
+def test_log_keeps_validation_columns_on_epochs_without_validation(tmp_path):
+    windows = smooth_windows()
+    run = train_on_windows(tiny_config(val_every=2), windows, windows, tmp_path / "run", device="cpu",
+                           progress=False)
+    with (run / "log.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert [row["val_loss"] != "" for row in rows] == [False, True]
+    assert math.isfinite(float(rows[1]["val_mpjpe_cr_mm"]))

@@ -139,6 +139,12 @@ def _mpjpe_metric():
     return mpjpe_per_frame
 
 
+def validation_columns() -> tuple[str, ...]:
+    """The log columns :func:`validate` fills."""
+    mpjpe = ("val_mpjpe_cg_mm", "val_mpjpe_cr_mm") if _mpjpe_metric() is not None else ()
+    return ("val_loss", *mpjpe)
+
+
 def validate(model, codec, normalizer, config: RunConfig, windows, indices: torch.Tensor, masks: torch.Tensor,
              device: torch.device) -> dict[str, float]:
     """Validation loss (the training objective) and, where the metric exists, the sampled prediction's
@@ -340,16 +346,20 @@ def train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: str
                **{name: value / max(seen, 1) for name, value in sums.items()},
                "windows_per_s": seen * context.world_size / (time.perf_counter() - started)}
         if context.is_main:
-            if len(val_indices) and (epoch + 1) % config.train.val_every == 0:
-                row.update(validate(model, codec, normalizer, config, val_windows, val_indices, masks, device))
+            if len(val_indices):
+                # Empty on epochs without validation, so the log's columns are the same on every row.
+                row.update({name: "" for name in validation_columns()})
+                if (epoch + 1) % config.train.val_every == 0:
+                    row.update(validate(model, codec, normalizer, config, val_windows, val_indices, masks,
+                                        device))
             _append_log(out_dir / LOG_NAME, row)
             if writer is not None:
                 for name, value in row.items():
-                    if name not in ("epoch", "step"):
+                    if name not in ("epoch", "step") and value != "":
                         writer.add_scalar(name, value, step)
             save_checkpoint(checkpoint_path, checkpoint_state(epoch + 1))
             if progress:
-                shown = ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step"))
+                shown = ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step") and v != "")
                 tqdm.write(f"{config.name} epoch {epoch + 1}/{config.train.epochs}: {shown}")
         barrier(context)
     if writer is not None:
