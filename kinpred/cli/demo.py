@@ -16,6 +16,7 @@ def register(subparsers) -> None:
                         help="override the CPU configs' training windows")
     parser.add_argument("--max-eval-windows", type=int, default=None,
                         help="override the demo plan's random evaluation subset")
+    parser.add_argument("--steps", type=int, default=None, help="sampler steps (default: each run's own)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's choice; 1 is faster on a busy machine)")
@@ -33,7 +34,7 @@ def run(args) -> int:
             raise KinpredError("--threads must be at least 1")
         torch.set_num_threads(args.threads)
     settings = DemoSettings(preset=args.preset, epochs=args.epochs, max_train_windows=args.max_train_windows,
-                            max_eval_windows=args.max_eval_windows, device=args.device)
+                            max_eval_windows=args.max_eval_windows, steps=args.steps, device=args.device)
     outcome = run_demo(args.out, settings)
     for finding in outcome.findings:
         print(f"  {'yes' if finding.holds else 'NO '}  {finding.statement}")

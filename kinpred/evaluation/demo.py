@@ -34,7 +34,8 @@ DEMO_PLAN = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "d
 @dataclass(frozen=True)
 class DemoSettings:
     """preset: the generator preset; epochs, max_train_windows, max_val_windows: override the plan's (None:
-    the plan's or the CPU configs'); max_eval_windows: override the plan's evaluation subset."""
+    the plan's or the CPU configs'); max_eval_windows: override the plan's evaluation subset; steps: the
+    sampler steps of every entry (None: the runs' own)."""
 
     preset: str = "demo"
     seed: int = 0
@@ -42,6 +43,7 @@ class DemoSettings:
     max_train_windows: int | None = None
     max_val_windows: int | None = None
     max_eval_windows: int | None = None
+    steps: int | None = None
     device: str = "cpu"
     plan: Path = DEMO_PLAN
 
@@ -153,6 +155,8 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
     plan = load_plan(settings.plan)
     overrides = {key: getattr(settings, key) for key in ("epochs", "max_train_windows", "max_val_windows",
                                                          "max_eval_windows") if getattr(settings, key) is not None}
+    if settings.steps is not None:
+        overrides["entries"] = tuple(dataclasses.replace(entry, steps=settings.steps) for entry in plan.entries)
     plan = dataclasses.replace(plan, seed=settings.seed, **overrides)
     if settings.preset not in PRESETS:
         raise KinpredError(f"unknown preset {settings.preset!r}; expected one of {', '.join(PRESETS)}")

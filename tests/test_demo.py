@@ -1,0 +1,75 @@
+"""`kinpred demo` end to end on the tiny preset with one short epoch: report, export, findings."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from kinpred.cli import main
+from kinpred.evaluation.demo import DemoSettings, run_demo
+from kinpred.evaluation.experiment import read_results
+
+
+@pytest.fixture
+def one_thread():
+    """One torch thread: on a busy 2-core machine two threads mostly wait for each other."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.mark.slow
+def test_demo_on_tiny_data_writes_report_export_and_measured_findings(tmp_path, one_thread):
+    import pinocchio as pin
+
+    from kinpred.skeleton.motion_csv import read_motion_csv
+
+    out = tmp_path / "demo"
+    outcome = run_demo(out, DemoSettings(preset="tiny", epochs=1, max_train_windows=32, max_val_windows=2,
+                                            max_eval_windows=8, steps=2),
+                       progress=False)
+    rows = {row["name"]: row for row in read_results(out / "results.json")}
+    assert list(rows) == ["Zero-Vel", "Const-Vel", "siMLPe", "IDD positions", "IDD 6D + FK"]
+    assert all(row["windows"] == 8 and row["split"] == "test" for row in rows.values())
+    # FK of the subject's offsets keeps every link; pelvis-relative positions do not, even when trained well.
+    sixd, positions = rows["IDD 6D + FK"]["link_length_mm"], rows["IDD positions"]["link_length_mm"]
+    assert max(sixd[a]["mean_abs"] for a in ("CG", "CR")) < 0.01
+    assert max(sixd[a]["mean_abs_vs_calibrated"] for a in ("CG", "CR")) < 0.01
+    assert min(positions[a]["mean_abs"] for a in ("CG", "CR")) > 0.01
+    assert rows["Zero-Vel"]["link_length_mm"]["CG"]["mean_abs"] < 1e-3  # it repeats the last observed pose
+
+    text = outcome.report.read_text()
+    assert "this run, synthetic data" in text and "paper, real HHI-Assist" in text
+    for target in re.findall(r"\]\(([^)]+)\)", text):  # every link and picture of the report exists
+        assert (out / target).is_file(), target
+    assert any(f.statement.startswith("IDD 6D + FK (rot6d) keeps link lengths") and f.holds
+               for f in outcome.findings)
+    # The export table: pinocchio's replay of each exported CSV against the model's prediction, in mm.
+    gaps = [float(gap) for gap in re.findall(r"\| (?:CG|CR) \|.*\| no \| ([0-9.e+-]+) \| passed \|", text)]
+    assert len(gaps) == 2 and max(gaps) < 0.01
+
+    # Each exported agent: URDF + motion CSV + BVH + JSON; the CSV replayed by pinocchio on the URDF ends in the
+    # predicted frames of the angle model, and the sidecar says the export was not fitted.
+    sidecars = sorted((out / "export").glob("*.json"))
+    assert len(sidecars) == 2
+    for sidecar_path in sidecars:
+        sidecar = json.loads(sidecar_path.read_text())
+        assert not sidecar["fitted"] and sidecar["validation"]["passed"]
+        stem = sidecar_path.with_suffix("")
+        for suffix in (".urdf", ".motion.csv", ".bvh"):
+            assert stem.with_name(stem.name + suffix).is_file()
+        table = read_motion_csv(stem.with_name(stem.name + ".motion.csv"))
+        model = pin.buildModelFromXML(stem.with_name(stem.name + ".urdf").read_text(), pin.JointModelFreeFlyer())
+        assert model.nq == 7 + len(table.joint_names) == 7 + 60
+        assert np.array_equal(table.extra_columns["predicted"], np.r_[np.zeros(24), np.ones(24)])
+
+
+def test_demo_cli_rejects_an_unknown_preset_in_one_line(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--preset", "huge"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "huge" in error[-1]
