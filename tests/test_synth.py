@@ -206,7 +206,7 @@ def test_two_bone_ik_keeps_bone_lengths_reaches_and_bends_towards_the_pole():
     np.testing.assert_allclose(np.linalg.norm(middle - root, axis=-1), 0.4, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(end - middle, axis=-1), 0.35, atol=1e-9)
     distance = np.linalg.norm(target - root, axis=-1)
-    reachable = (distance < 0.74) & (distance > 0.06)
+    reachable = (distance < 0.74) & (distance > 0.15)  # bent at most 160 degrees, the chain spans >= 0.14
     np.testing.assert_allclose(end[reachable], target[reachable], atol=1e-9)
     # The middle joint lies on the pole's side of the root-target line.
     along = (target - root) / np.linalg.norm(target - root, axis=-1, keepdims=True)

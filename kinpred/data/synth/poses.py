@@ -90,17 +90,19 @@ def forward(subject: Subject, local_rotations: np.ndarray, root_translation: np.
     return Pose(subject, root_translation, local_rotations, rotations.numpy(), positions.numpy())
 
 
-def two_bone_ik(root: np.ndarray, target: np.ndarray, upper: float, lower: float,
-                pole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def two_bone_ik(root: np.ndarray, target: np.ndarray, upper: float, lower: float, pole: np.ndarray,
+                max_bend_deg: float = 160.0) -> tuple[np.ndarray, np.ndarray]:
     """Middle and end joint positions (..., 3) of a two-bone chain from ``root`` towards ``target``.
 
     The chain bends in the plane of (target - root) and ``pole`` (..., 3), the middle joint on the pole's
-    side. A target out of reach is approached along the same line (the chain stops at 99.9% extension).
+    side. A target out of reach is approached along the same line: the chain stops at 99.9% extension,
+    or at ``max_bend_deg`` of flexion of the middle joint (elbows and knees do not fold further).
     """
     reach = target - root
     distance = np.linalg.norm(reach, axis=-1, keepdims=True)
     along = normalize(reach)
-    distance = np.clip(distance, abs(upper - lower) + 1e-4, 0.999 * (upper + lower))
+    shortest = np.sqrt(upper ** 2 + lower ** 2 + 2.0 * upper * lower * np.cos(np.deg2rad(max_bend_deg)))
+    distance = np.clip(distance, shortest, 0.999 * (upper + lower))
     side = normalize(pole - np.sum(pole * along, axis=-1, keepdims=True) * along)
     cos_root = (upper ** 2 + distance ** 2 - lower ** 2) / (2.0 * upper * distance)
     sin_root = np.sqrt(np.clip(1.0 - cos_root ** 2, 0.0, 1.0))

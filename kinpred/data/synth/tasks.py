@@ -144,14 +144,19 @@ def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Rol
     return idle[0], idle[1]
 
 
+# Soft limits (radians) of each Euler angle of Spine, Spine1, Neck, Head: well inside the ranges of motion.
+SPINE_SOFT_LIMITS = np.deg2rad(np.array([[35.0], [35.0], [40.0], [40.0]]))
+
+
 def spine_angles(flexion: np.ndarray, idle: np.ndarray, look_up: float = 0.35) -> np.ndarray:
-    """(F, 4, 3) spine chain angles: ``flexion`` (F,) over Spine and Spine1, neck/head looking ``look_up`` back."""
+    """(F, 4, 3) spine chain angles: ``flexion`` (F,) over Spine and Spine1, neck/head looking ``look_up`` back,
+    plus ``idle`` sway, each angle passed through a smooth tanh limit (SPINE_SOFT_LIMITS)."""
     angles = idle.copy()
     angles[:, 0, 1] += 0.30 * flexion
     angles[:, 1, 1] += 0.25 * flexion
     angles[:, 2, 1] -= 0.6 * look_up * flexion
     angles[:, 3, 1] -= 0.4 * look_up * flexion
-    return angles
+    return SPINE_SOFT_LIMITS * np.tanh(angles / SPINE_SOFT_LIMITS)
 
 
 def foot_steps(times: np.ndarray, start: np.ndarray, end: np.ndarray, step_times: np.ndarray,
