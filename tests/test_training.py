@@ -51,7 +51,8 @@ def smooth_windows(takes: int = 2, frames: int = 40, seed: int = 0) -> WindowSet
 def tiny_config(**train) -> RunConfig:
     model = IDDConfig(blocks=1, channels=16, heads=2, ff=16, step_embedding=16, frame_embedding=16,
                       feature_embedding=4, dct_coefficients=8, steps=10)
-    return RunConfig(name="tiny", seed=3, data=DataConfig(observed=6, future=6, stride=2, max_val_windows=8),
+    return RunConfig(name="tiny", seed=3,
+                     data=DataConfig(observed=6, future=6, stride=2, delay_s=0.125, max_val_windows=8),
                      model_name="idd", model=model,
                      train=TrainConfig(**{"epochs": 2, "batch_size": 8, **train}),
                      sample=dataclasses.replace(RunConfig().sample, steps=3))
@@ -251,11 +252,18 @@ def test_baseline_runs_hold_and_extrapolate_world_positions():
         assert torch.allclose(future.positions.double(), last + steps * velocity, atol=1e-4)
 
 
-def test_run_predict_aggregates_samples_in_feature_space(tmp_path):
-    windows = smooth_windows()
-    run = load_run(train_on_windows(tiny_config(epochs=1), windows, None, tmp_path / "run", device="cpu",
-                                    progress=False))
-    cg, cr = windows.get(torch.arange(5))
+@pytest.fixture(scope="module")
+def one_epoch_run(tmp_path_factory):
+    """A tiny IDD trained for one epoch under delayed coupling (delay_s 0.125 s = 3 frames)."""
+    config = tiny_config(epochs=1)
+    config = dataclasses.replace(config, data=dataclasses.replace(config.data, delayed=True))
+    run_dir = tmp_path_factory.mktemp("one_epoch") / "run"
+    return load_run(train_on_windows(config, smooth_windows(), None, run_dir, device="cpu", progress=False))
+
+
+def test_run_predict_aggregates_samples_in_feature_space(one_epoch_run):
+    run = one_epoch_run
+    cg, cr = smooth_windows().get(torch.arange(5))
     torch.manual_seed(0)
     samples = run.predict(cg, cr, samples=3, aggregate="none")
     torch.manual_seed(0)
@@ -304,13 +312,10 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
                          + 4 * off["link_length"])
 
 
-def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(tmp_path):
-    windows = smooth_windows()
-    config = tiny_config(epochs=1)
-    config = dataclasses.replace(config, data=dataclasses.replace(config.data, delayed=True, delay_s=0.125))
-    run = load_run(train_on_windows(config, windows, None, tmp_path / "run", device="cpu", progress=False))
+def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(one_epoch_run):
+    run = one_epoch_run
     assert run.delay_frames == 3
-    cg, cr = windows.get(torch.arange(4))
+    cg, cr = smooth_windows().get(torch.arange(4))
     observed = PROTOCOL.observed
 
     def shifted(state, frames: slice):
