@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.skeleton.bvh import UNITS, read_bvh
 
@@ -70,20 +71,13 @@ def _export_bvh(args) -> int:
 
 
 def _export_prediction(args) -> int:
-    import torch
-
     from kinpred.data import index_dataset
     from kinpred.export.take import export_take_prediction, find_take
     from kinpred.training import baseline_run, load_run
     from kinpred.training.run import BASELINES
 
     config = _export_config(args)
-    try:
-        device = torch.device(args.device)
-    except RuntimeError:
-        raise KinpredError(f"unknown device {args.device!r}") from None
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise KinpredError(f"--device {args.device} asked for, but CUDA is not available")
+    device = resolve_device(args.device)
     take = find_take(index_dataset(args.data).takes, args.take, args.data)
     predictor = (baseline_run(args.run, device=device) if args.run in BASELINES and not Path(args.run).is_dir()
                  else load_run(args.run, device))

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import torch
 
+from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.evaluation.evaluate import AGGREGATES, evaluate
 
@@ -190,13 +191,6 @@ def _is_finished(run_dir: Path, config) -> bool:
     state = load_checkpoint(checkpoint)
     saved = config_from_dict(tomllib.loads(state["config_toml"]), checkpoint)
     return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
-
-
-def resolve_device(device: str) -> str:
-    """"auto" -> "cuda" when a GPU is present, else "cpu"; any other name unchanged."""
-    if device != "auto":
-        return device
-    return "cuda" if torch.cuda.is_available() else "cpu"
 
 
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool):

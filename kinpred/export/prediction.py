@@ -20,7 +20,6 @@ from kinpred.export.continuity import continuous_angles
 from kinpred.export.ik import IKConfig, IKFit, fit_urdf_angles
 from kinpred.export.replay import pinocchio_replay
 from kinpred.skeleton.bvh import write_bvh
-from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.motion_csv import MotionTable, write_motion_table
 from kinpred.skeleton.rotations import rotmat_to_quat
 from kinpred.skeleton.skeleton import AgentState, Motion, Skeleton

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
+from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.representations import REPRESENTATIONS, PairCodec, get_representation
 from kinpred.skeleton.fk import ForwardKinematics
@@ -91,12 +92,7 @@ def register_bench(bench_subparsers) -> None:
 def _run(args) -> int:
     if args.windows < 1 or args.frames < 2 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
         raise KinpredError("--windows, --repeats and --threads must be positive and --frames at least 2")
-    try:
-        device = torch.device(args.device)
-    except RuntimeError:
-        raise KinpredError(f"unknown device {args.device!r}") from None
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    resolve_device(args.device)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     results = bench_representations(args.windows, args.frames, args.frames // 2, args.device, args.repeats)

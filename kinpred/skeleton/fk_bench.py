@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from kinpred.devices import resolve_device
 from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.hhi import HHI_END_SITE_JOINTS, hhi_skeleton
 from kinpred.skeleton.rotations import euler_to_rotmat
@@ -108,12 +109,7 @@ def _run(args) -> int:
 
     if args.batch < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
         raise KinpredError("--batch, --repeats and --threads must be positive")
-    try:
-        device = torch.device(args.device)
-    except RuntimeError:
-        raise KinpredError(f"unknown device {args.device!r}") from None
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise KinpredError(f"device {args.device!r} asked for, but CUDA is not available")
+    resolve_device(args.device)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     result = bench_fk(args.batch, args.device, args.repeats)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-from kinpred.errors import KinpredError
+from kinpred.devices import resolve_device
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,9 @@ def init_distributed(device: torch.device) -> DistContext:
 
 def process_device(requested: str | torch.device) -> torch.device:
     """``auto`` → CUDA when available, else CPU; under torchrun each process takes GPU LOCAL_RANK."""
-    if isinstance(requested, torch.device):
-        return requested
-    if requested not in ("auto", "cpu", "cuda"):
-        raise KinpredError(f"device must be auto, cpu or cuda, got {requested!r}")
-    if requested == "cuda" and not torch.cuda.is_available():
-        raise KinpredError("device cuda asked for, but torch sees no CUDA GPU")
-    if requested == "cpu" or (requested == "auto" and not torch.cuda.is_available()):
-        return torch.device("cpu")
+    device = resolve_device(requested)
+    if device.type != "cuda" or device.index is not None:
+        return device
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
     torch.cuda.set_device(local_rank)
     return torch.device("cuda", local_rank)
