@@ -16,7 +16,7 @@ from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.representations import REPRESENTATIONS, PairCodec, get_representation
 from kinpred.skeleton.fk import ForwardKinematics
-from kinpred.skeleton.fk_bench import _best_seconds
+from kinpred.skeleton.fk_bench import best_seconds
 from kinpred.skeleton.hhi import HHI_PARENTS
 from kinpred.skeleton.rotations import rotvec_to_rotmat
 from kinpred.skeleton.skeleton import AgentState
@@ -68,7 +68,7 @@ def bench_representations(windows: int = 256, frames: int = 48, observed: int = 
             calls[(*key, "encode")] = lambda codec=codec: codec.encode(cg, cr)
             calls[(*key, "decode")] = lambda codec=codec, f=features, t=transform: codec.decode(f, cg.offsets,
                                                                                               cr.offsets, t)
-        seconds = _best_seconds(calls, repeats, dev)
+        seconds = best_seconds(calls, repeats, dev)
     return [RepresentationBenchResult(name, projection if codec.representation.is_angle else "-",
                                       codec.representation.dim, frames * 2 * codec.representation.dim, windows,
                                       str(dev), windows / seconds[(name, projection, "encode")],

@@ -37,7 +37,7 @@ class FkBenchResult:
     max_err_m: float
 
 
-def _best_seconds(calls: dict, repeats: int, device: torch.device) -> dict[str, float]:
+def best_seconds(calls: dict, repeats: int, device: torch.device) -> dict[str, float]:
     """Best wall time of each call over ``repeats`` rounds after one warm-up round. The calls take turns
     within a round, so that all of them see the same load on a shared machine."""
     best = {name: float("inf") for name in calls}
@@ -84,7 +84,7 @@ def bench_fk(batch: int = 12288, device: str = "cpu", repeats: int = 5, seed: in
         return chain.forward_kinematics(pk_angles)
 
     with torch.no_grad():
-        seconds = _best_seconds({"ours": ours, "angles": ours_from_angles, "pk": theirs}, repeats, dev)
+        seconds = best_seconds({"ours": ours, "angles": ours_from_angles, "pk": theirs}, repeats, dev)
         links = theirs()
         local = torch.stack([links[name].get_matrix()[:, :3, 3] for name in skeleton.names], dim=1)
         root_position = root_translation + offsets[0]
