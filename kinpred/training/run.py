@@ -53,12 +53,12 @@ def predict_features(model, window: torch.Tensor, masks: torch.Tensor, samples: 
 
 def aggregate_samples(features: torch.Tensor, aggregate: str) -> torch.Tensor:
     """(B, N, T, A, D) samples combined to (B, 1, T, A, D) by "mean" or "median", or left as they are ("none")."""
-    if aggregate == "mean":
-        return features.mean(dim=1, keepdim=True)
-    if aggregate == "median":
-        return features.median(dim=1, keepdim=True).values
+    from kinpred.models import aggregate_samples as combine
+
     if aggregate == "none":
         return features
+    if aggregate in ("mean", "median"):
+        return combine(features, aggregate)[:, None]
     raise KinpredError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r} "
                        "(the oracle best-of-N lives in kinpred.evaluation)")
 
