@@ -17,7 +17,8 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/kinpred demo --out runs/demo
+	# One torch thread: small models gain little from two, and two threads stall badly on a busy CPU.
+	$(BIN)/kinpred demo --out runs/demo --threads 1
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
