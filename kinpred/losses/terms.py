@@ -75,7 +75,7 @@ def link_length_loss(positions: torch.Tensor, offsets: torch.Tensor, parents: Se
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weight of each loss term in the training objective (from the run config's [loss] table)."""
+    """Weight of each loss term in the training objective (from the run config's [losses] table)."""
 
     diffusion: float = 1.0
     fk_position: float = 0.0
