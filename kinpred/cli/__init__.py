@@ -38,7 +38,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="kinpred", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="kinpred", description="Kinematics-aware prediction of two-person motion in physical "
+                     "assistance (after HHI-Assist, RA-L 2025). Bad input: exit code 2 and one line on stderr.")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"kinpred.cli.{name}").register(subparsers)
