@@ -23,3 +23,12 @@ def resolve_device(requested: str | torch.device) -> torch.device:
     if device.type == "cuda" and not torch.cuda.is_available():
         raise KinpredError(f"device {requested!r} asked for, but torch sees no CUDA GPU")
     return device
+
+
+def set_torch_threads(threads: int | None) -> None:
+    """Set torch's CPU intra-op threads (``None`` keeps torch's choice); raises KinpredError below 1."""
+    if threads is None:
+        return
+    if threads < 1:
+        raise KinpredError(f"--threads must be at least 1, got {threads}")
+    torch.set_num_threads(threads)

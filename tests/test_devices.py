@@ -23,3 +23,18 @@ def test_unknown_names_are_errors(name):
 def test_cuda_without_gpu_is_an_error():
     with pytest.raises(KinpredError, match="no CUDA GPU"):
         resolve_device("cuda:0")
+
+
+def test_torch_threads_are_set_and_checked():
+    from kinpred.devices import set_torch_threads
+
+    before = torch.get_num_threads()
+    try:
+        set_torch_threads(1)
+        assert torch.get_num_threads() == 1
+        set_torch_threads(None)  # keeps the current setting
+        assert torch.get_num_threads() == 1
+        with pytest.raises(KinpredError, match="--threads must be at least 1"):
+            set_torch_threads(0)
+    finally:
+        torch.set_num_threads(before)

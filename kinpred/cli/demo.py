@@ -24,15 +24,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    import torch
-
-    from kinpred.errors import KinpredError
+    from kinpred.devices import set_torch_threads
     from kinpred.evaluation.demo import DemoSettings, run_demo
 
-    if args.threads is not None:
-        if args.threads < 1:
-            raise KinpredError("--threads must be at least 1")
-        torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     settings = DemoSettings(preset=args.preset, epochs=args.epochs, max_train_windows=args.max_train_windows,
                             max_eval_windows=args.max_eval_windows, steps=args.steps, device=args.device)
     outcome = run_demo(args.out, settings)

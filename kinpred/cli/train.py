@@ -13,6 +13,7 @@ import torch
 
 from kinpred.errors import KinpredError
 from kinpred.training import load_config, load_run, train
+from kinpred.devices import set_torch_threads
 from kinpred.training.ddp import process_device
 
 
@@ -71,16 +72,10 @@ def _positive(value: int | None, name: str) -> None:
         raise KinpredError(f"{name} must be at least 1, got {value}")
 
 
-def _set_threads(threads: int | None) -> None:
-    _positive(threads, "--threads")
-    if threads is not None:
-        torch.set_num_threads(threads)
-
-
 def run_bench_train(args) -> int:
     from kinpred.training.bench import bench_train
 
-    _set_threads(args.threads)
+    set_torch_threads(args.threads)
     _positive(args.batch_size, "--batch-size")
     _positive(args.updates, "--updates")
     result = bench_train(load_config(args.config), process_device(args.device), args.batch_size, args.updates)
@@ -96,7 +91,7 @@ def run_bench_train(args) -> int:
 def run_bench_sample(args) -> int:
     from kinpred.training.bench import DEFAULT_SAMPLERS, bench_sample, untrained_run
 
-    _set_threads(args.threads)
+    set_torch_threads(args.threads)
     _positive(args.steps, "--steps")
     _positive(args.samples, "--samples")
     device = process_device(args.device)

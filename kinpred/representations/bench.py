@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from kinpred.devices import resolve_device
+from kinpred.devices import resolve_device, set_torch_threads
 from kinpred.errors import KinpredError
 from kinpred.representations import REPRESENTATIONS, PairCodec, get_representation
 from kinpred.skeleton.fk import ForwardKinematics
@@ -90,11 +90,10 @@ def register_bench(bench_subparsers) -> None:
 
 
 def _run(args) -> int:
-    if args.windows < 1 or args.frames < 2 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
-        raise KinpredError("--windows, --repeats and --threads must be positive and --frames at least 2")
+    if args.windows < 1 or args.frames < 2 or args.repeats < 1:
+        raise KinpredError("--windows and --repeats must be positive and --frames at least 2")
     resolve_device(args.device)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     results = bench_representations(args.windows, args.frames, args.frames // 2, args.device, args.repeats)
     for r in results:
         if args.json:

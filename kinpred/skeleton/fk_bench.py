@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from kinpred.devices import resolve_device
+from kinpred.devices import resolve_device, set_torch_threads
 from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.hhi import HHI_END_SITE_JOINTS, hhi_skeleton
 from kinpred.skeleton.rotations import euler_to_rotmat
@@ -107,11 +107,10 @@ def register_bench(bench_subparsers) -> None:
 def _run(args) -> int:
     from kinpred.errors import KinpredError
 
-    if args.batch < 1 or args.repeats < 1 or (args.threads is not None and args.threads < 1):
-        raise KinpredError("--batch, --repeats and --threads must be positive")
+    if args.batch < 1 or args.repeats < 1:
+        raise KinpredError("--batch and --repeats must be positive")
     resolve_device(args.device)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    set_torch_threads(args.threads)
     result = bench_fk(args.batch, args.device, args.repeats)
     if args.json:
         print(json.dumps(asdict(result)))
