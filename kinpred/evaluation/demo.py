@@ -90,21 +90,15 @@ def _single(state: AgentState) -> AgentState:
 
 def export_example(example: ExampleWindow, data_dir: Path, export_dir: Path) -> list:
     """Export the example window's observed and predicted frames per agent with
-    :func:`kinpred.export.export_prediction` (URDF + motion CSV + BVH + JSON, validated in pinocchio)."""
-    from kinpred.export import AgentInfo, export_prediction
-    from kinpred.skeleton.bvh import read_bvh_header
+    :func:`kinpred.export.export_prediction` (URDF + motion CSV + BVH + JSON, validated in pinocchio), through
+    :func:`kinpred.export.take.export_take_window`."""
+    from kinpred.export.take import export_take_window
 
-    protocol, take = example.windows.protocol, example.take
+    protocol = example.windows.protocol
     observed = tuple(_single(state.frames(slice(0, protocol.observed))) for state in example.truth)
     predicted = tuple(_single(state) for state in example.predicted)
-    subjects = take.pair.split("-") if take.pair.count("-") == 1 else ("cg", "cr")
-    skeletons, infos = [], []
-    for role, subject, state, file in zip(("cg", "cr"), subjects, observed, (take.cg_file, take.cr_file)):
-        # The file's skeleton (names, end sites) with the window's offsets, which are the subject's.
-        skeletons.append(read_bvh_header(data_dir / file)[0].with_offsets(state.offsets.double().numpy()))
-        infos.append(AgentInfo(subject, role, example.run.name, example.run.representation, protocol.fps,
-                               example.start / protocol.fps, f"{take.pair}_{take.take}"))
-    return export_prediction(observed, predicted, skeletons, infos, export_dir)
+    return export_take_window(example.run, data_dir, example.take, observed, predicted,
+                              example.start / protocol.fps, export_dir)
 
 
 def export_section(example: ExampleWindow, data_dir: Path, out_dir: Path) -> str:

@@ -44,7 +44,6 @@ def export_take_prediction(run, data_dir: str | Path, take, out_dir: str | Path,
     ``run`` (a :class:`kinpred.training.Run`) and export both agents into ``out_dir``."""
     from kinpred.data import load_take
     from kinpred.data.protocol import Protocol
-    from kinpred.skeleton.bvh import read_bvh_header
 
     data_dir = Path(data_dir)
     p = run.protocol
@@ -59,12 +58,24 @@ def export_take_prediction(run, data_dir: str | Path, take, out_dir: str | Path,
     window = torch.clamp(torch.arange(end - protocol.observed, end + protocol.future), max=frames - 1)
     observed = [state.frames(slice(end - protocol.observed, end)) for state in (cg, cr)]
     futures = [_unbatched(state) for state in run.predict(*(_batched(state.frames(window)) for state in (cg, cr)))]
+    return export_take_window(run, data_dir, take, observed, futures, (end - protocol.observed) / protocol.fps,
+                              out_dir, config)
 
+
+def export_take_window(run, data_dir: str | Path, take, observed, predicted, start_s: float,
+                       out_dir: str | Path, config: ExportConfig = ExportConfig()) -> list[AgentExport]:
+    """Export (cg, cr) observed states (T_o, ...) and predicted states (T_f, ...) of ``take`` by ``run``.
+
+    Each agent's skeleton is its BVH file's (names, channel orders, end sites) with the subject's offsets
+    as loaded; ``start_s`` is the time of the first observed frame in the take.
+    """
+    from kinpred.skeleton.bvh import read_bvh_header
+
+    data_dir = Path(data_dir)
     subjects = take.pair.split("-") if take.pair.count("-") == 1 else [take.pair + "-cg", take.pair + "-cr"]
     skeletons, infos = [], []
-    for role, subject, state, file in zip(("cg", "cr"), subjects, (cg, cr), (take.cg_file, take.cr_file)):
-        # The file's skeleton (names, channel orders, end sites) with the subject's offsets as loaded.
+    for role, subject, state, file in zip(("cg", "cr"), subjects, observed, (take.cg_file, take.cr_file)):
         skeletons.append(read_bvh_header(data_dir / file)[0].with_offsets(state.offsets.double().numpy()))
-        infos.append(AgentInfo(subject, role, run.name, run.representation, protocol.fps,
-                               (end - protocol.observed) / protocol.fps, f"{take.pair}_{take.take}"))
-    return export_prediction(observed, futures, skeletons, infos, out_dir, config)
+        infos.append(AgentInfo(subject, role, run.name, run.representation, run.protocol.fps, start_s,
+                               f"{take.pair}_{take.take}"))
+    return export_prediction(observed, predicted, skeletons, infos, out_dir, config)
