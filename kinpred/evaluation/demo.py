@@ -83,9 +83,7 @@ def demo_dataset(data_dir: Path, preset: str, seed: int, progress: bool) -> Path
 
 def _single(state: AgentState) -> AgentState:
     """(1, ...) -> (...) for every tensor of the state."""
-    first = lambda t: None if t is None else t[0]  # noqa: E731
-    return AgentState(first(state.positions), first(state.root_translation), first(state.local_rotations),
-                      first(state.offsets))
+    return state.map_tensors(lambda t: t[0])
 
 
 def export_example(example: ExampleWindow, data_dir: Path, export_dir: Path) -> list:

@@ -26,16 +26,12 @@ def find_take(takes: list, name: str, data_dir: str | Path):
 
 def _batched(state: AgentState) -> AgentState:
     """(T, ...) -> (1, T, ...)."""
-    add = lambda t: None if t is None else t[None]  # noqa: E731
-    return AgentState(add(state.positions), add(state.root_translation), add(state.local_rotations),
-                      add(state.offsets))
+    return state.map_tensors(lambda t: t[None])
 
 
 def _unbatched(state: AgentState) -> AgentState:
     """(1, F, ...) -> (F, ...)."""
-    drop = lambda t: None if t is None else t[0]  # noqa: E731
-    return AgentState(drop(state.positions), drop(state.root_translation), drop(state.local_rotations),
-                      drop(state.offsets))
+    return state.map_tensors(lambda t: t[0])
 
 
 def export_take_prediction(run, data_dir: str | Path, take, out_dir: str | Path, at: float | None = None,

@@ -108,11 +108,15 @@ class AgentState:
     local_rotations: torch.Tensor | None
     offsets: torch.Tensor
 
+    def map_tensors(self, fn) -> "AgentState":
+        """The state with ``fn`` applied to every tensor (e.g. ``lambda t: t[0]`` drops a batch axis)."""
+        apply = lambda t: None if t is None else fn(t)  # noqa: E731
+        return AgentState(apply(self.positions), apply(self.root_translation),
+                          apply(self.local_rotations), apply(self.offsets))
+
     def to(self, *args, **kwargs) -> "AgentState":
         """Move every tensor, as ``torch.Tensor.to``."""
-        move = lambda t: None if t is None else t.to(*args, **kwargs)  # noqa: E731
-        return AgentState(move(self.positions), move(self.root_translation),
-                          move(self.local_rotations), move(self.offsets))
+        return self.map_tensors(lambda t: t.to(*args, **kwargs))
 
     def frames(self, index: slice | torch.Tensor) -> "AgentState":
         """The state restricted to the frames ``index`` along the time axis (offsets unchanged)."""
