@@ -134,21 +134,23 @@ def test_tcd_ignores_the_partner_and_idd_does_not(time_basis):
     assert (_cg_prediction(idd, window, mask) - _cg_prediction(idd, changed, mask)).abs().max() > 1e-4
 
 
-def _train(model, window, mask, loss_names, steps, lr):
+def _train(model, window, mask, loss_names, steps, lr, reported=None):
+    """Adam on the sum of ``loss_names``; returns the sum of ``reported`` (default: the same) before and after."""
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
 
-    def total():
-        return sum(model.training_step(window, mask).losses[name] for name in loss_names)
+    def total(names):
+        losses = model.training_step(window, mask).losses
+        return sum(losses[name] for name in names)
 
     torch.manual_seed(123)
-    initial = total().item()
+    initial = total(reported or loss_names).item()
     for _ in range(steps):
-        loss = total()
+        loss = total(loss_names)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     torch.manual_seed(123)
-    return initial, total().item()
+    return initial, total(reported or loss_names).item()
 
 
 @pytest.mark.parametrize("time_basis", ["dct", "frames"])
@@ -158,13 +160,46 @@ def test_idd_overfits_a_handful_of_smooth_windows(time_basis):
     config = IDDConfig.fast(channels=32, heads=4, ff=32, step_embedding=32, frame_embedding=32,
                             feature_embedding=8, dropout=0.0, time_basis=time_basis, dct_coefficients=8)
     model = build_model("idd", config, D, SLICES, O, F)
-    initial, final = _train(model, windows, mask, ["diffusion"], steps=200, lr=3e-3)
+    initial, final = _train(model, windows, mask, ["diffusion", "condition_skip"], steps=200, lr=3e-3,
+                            reported=["diffusion"])
     assert final < 0.1 * initial
     model.eval()
     prediction = model.predict(windows, mask, steps=10, generator=torch.Generator().manual_seed(0))[:, 0]
     error = ((prediction - windows)[:, O:] ** 2).mean()
     zero_vel = ((windows[:, O - 1:O] - windows[:, O:]) ** 2).mean()
     assert error < 0.1 * zero_vel
+
+
+def constant_velocity_windows(count, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    start, velocity = torch.randn(count, 1, A, D, generator=g), torch.randn(count, 1, A, D, generator=g)
+    return start + velocity * torch.arange(T).view(1, T, 1, 1) / T
+
+
+@pytest.mark.parametrize("time_basis", ["dct", "frames"])
+def test_condition_skip_alone_learns_constant_velocity(time_basis):
+    # The future of a constant-velocity window is linear in its observed frames: fitted by its own loss only
+    # (the network's output projection stays zero), the skip must extrapolate like the Const-Vel baseline.
+    torch.manual_seed(0)
+    windows, mask = constant_velocity_windows(64), plain(64)
+    config = IDDConfig.fast(time_basis=time_basis, **{**TINY, "dct_coefficients": T})
+    model = build_model("idd", config, D, SLICES, O, F)
+    initial, final = _train(model, windows, mask, ["condition_skip"], steps=300, lr=3e-2)
+    assert final < 1e-3 * initial
+    assert torch.count_nonzero(model.denoiser.output_projection.weight) == 0
+    # new windows, halved to stay inside the range seen in training (the sampler clips x̂_0 to it)
+    test, test_mask = 0.5 * constant_velocity_windows(8, seed=1), plain(8)
+    prediction = model.eval().predict(test, test_mask, steps=3)[:, 0]
+    const_vel = build_model("const_vel", None, D, SLICES, O, F).predict(test, test_mask)[:, 0]
+    torch.testing.assert_close(const_vel, test)          # the reference is exact on these windows
+    assert ((prediction - test)[:, O:] ** 2).mean() < 1e-2 * ((test[:, O - 1:O] - test[:, O:]) ** 2).mean()
+
+
+def test_condition_skip_needs_x0_prediction():
+    with pytest.raises(KinpredError, match="condition_skip"):
+        build_model("idd", IDDConfig(condition_skip=True, prediction="eps"), D, SLICES, O, F)
+    assert "condition_skip" not in build_model("idd", IDDConfig(**TINY), D, SLICES, O, F).training_step(
+        torch.randn(2, T, A, D), plain(2)).losses
 
 
 def test_simlpe_starts_as_zero_velocity_and_overfits():

@@ -5,7 +5,8 @@ The denoiser works on a grid of K feature tokens × L time positions with `chann
     input (observed values masked, noisy unobserved values) → per-token linear → ReLU
     blocks × [ + step embedding → temporal transformer layer (over L) → feature transformer layer (over K)
                → + side information → gated activation sigmoid·tanh → residual (x + r) / √2, skip ]
-    Σ skip / √blocks → linear → ReLU → per-token linear (zero-initialized) → ε̂
+    Σ skip / √blocks → linear → ReLU → per-token linear (zero-initialized) → ε̂ (or x̂_0, plus the optional
+    condition skip: a linear map over the condition's L positions)
 
 Side information per (token, position): sinusoidal frame embedding (frame_embedding), learned token
 embedding (feature_embedding) and the observation-mask channel, projected in every block.
@@ -44,7 +45,11 @@ class IDDConfig:
     ``IDDConfig.fast()`` is kinpred's default for CPUs (configs/idd.toml).
 
     tokens: "scalar" (paper) | "joint"; interaction: False = TCD; time_basis: "frames" (paper) | "dct" with
-    dct_coefficients; prediction: what the network outputs, "eps" (paper) or "x0" (ε derived from it).
+    dct_coefficients; prediction: what the network outputs, "eps" (paper) or "x0" (ε derived from it);
+    condition_skip (x0 only): add to x̂_0 a learned linear map over the L positions of the condition, one per
+    agent and feature (a linear predictor, like siMLPe's temporal FC), fitted to x_0 by a loss of its own
+    ("condition_skip"), so that the network learns only what a linear predictor misses (without it, the
+    network learns E[x_0 | condition] slowly: at a CPU budget, its x̂_0 from pure noise was no better than 0).
     """
 
     blocks: int = 4
@@ -61,13 +66,15 @@ class IDDConfig:
     time_basis: str = "frames"
     dct_coefficients: int = 16
     prediction: str = "eps"
+    condition_skip: bool = False
     dropout: float = 0.1
 
     @classmethod
     def fast(cls, **overrides) -> "IDDConfig":
-        """kinpred's default: joint tokens, 16 DCT coefficients, 2 blocks, x0-prediction (chosen by measurement;
-        see the README's Models section)."""
-        fast = dict(blocks=2, tokens="joint", time_basis="dct", dct_coefficients=16, prediction="x0")
+        """kinpred's default: joint tokens, 16 DCT coefficients, 1 block, x0-prediction with the condition skip
+        (chosen by measurement; see the README's Models section)."""
+        fast = dict(blocks=1, tokens="joint", time_basis="dct", dct_coefficients=16, prediction="x0",
+                    condition_skip=True)
         return cls(**{**fast, **overrides})
 
     def validate(self, frames: int) -> None:
@@ -79,6 +86,8 @@ class IDDConfig:
             raise KinpredError(f"idd: dct_coefficients must be in [1, {frames}], got {self.dct_coefficients}")
         if self.prediction not in ("eps", "x0"):
             raise KinpredError(f"idd: prediction must be 'eps' or 'x0', got {self.prediction!r}")
+        if self.condition_skip and self.prediction != "x0":
+            raise KinpredError("idd: condition_skip needs prediction = 'x0' (it adds to x̂_0)")
         if self.channels % self.heads:
             raise KinpredError(f"idd: channels ({self.channels}) must be a multiple of heads ({self.heads})")
         for name in ("blocks", "channels", "heads", "ff", "step_embedding", "frame_embedding",
@@ -195,6 +204,12 @@ class Denoiser(nn.Module):
         self.blocks = nn.ModuleList(ResidualBlock(config) for _ in range(config.blocks))
         self.skip_projection = nn.Linear(c, c)
         self.output_projection = TokenLinear(groups, c, width, zero_init=True)
+        # config.condition_skip: x̂_0 += a linear map of the condition along the L positions, per agent and
+        # feature: weight (A, D, L_in, L_out), bias (L_out, A, D); zero at first
+        self.condition_skip_weight = self.condition_skip_bias = None
+        if config.condition_skip:
+            self.condition_skip_weight = nn.Parameter(torch.zeros(agents, dim, positions, positions))
+            self.condition_skip_bias = nn.Parameter(torch.zeros(positions, agents, dim))
 
     def to_tokens(self, x: torch.Tensor) -> torch.Tensor:
         """(B, L, A, D) → (B, A, K_a, L, W), padding slots zero."""
@@ -223,16 +238,19 @@ class Denoiser(nn.Module):
 
     def encode_condition(self, condition: torch.Tensor, side_mask: torch.Tensor):
         """What stays fixed over the sampling steps: the condition's share of the input projection
-        (B, A, K_a, L, C), bias included, and the per-block side terms."""
+        (B, A, K_a, L, C), bias included, the per-block side terms, and the condition skip (B, L, A, D) or None."""
         width = self.token_index.shape[1]
         tokens = self.to_tokens(condition).transpose(-2, -3)
         share = self.input_projection(tokens, rows=slice(0, width)).transpose(-2, -3)
-        return share, self.side_terms(side_mask)
+        skip = None
+        if self.condition_skip_weight is not None:
+            skip = torch.einsum("adlm,blad->bmad", self.condition_skip_weight, condition) + self.condition_skip_bias
+        return share, self.side_terms(side_mask), skip
 
     def forward(self, noisy: torch.Tensor, t: torch.Tensor, encoded) -> torch.Tensor:
         """ε̂ or x̂_0 (B, L, A, D) from noisy (B, L, A, D), t (B,) and ``encode_condition``'s output."""
         b, l, a, _ = noisy.shape
-        condition_share, sides = encoded
+        condition_share, sides, condition_skip = encoded
         width = self.token_index.shape[1]
         tokens = self.to_tokens(noisy).transpose(-2, -3)
         noisy_share = self.input_projection(tokens, rows=slice(width, None), bias=False).transpose(-2, -3)
@@ -251,8 +269,9 @@ class Denoiser(nn.Module):
             skip = skip + s
         h = torch.relu(self.skip_projection(skip / math.sqrt(len(self.blocks))))
         h = h.reshape(b, a, k, l, -1)
-        eps = self.output_projection(h.transpose(-2, -3)).transpose(-2, -3)  # (B, A, K_a, L, W)
-        return self.from_tokens(eps)
+        out = self.output_projection(h.transpose(-2, -3)).transpose(-2, -3)  # (B, A, K_a, L, W)
+        out = self.from_tokens(out)
+        return out if condition_skip is None else out + condition_skip
 
 
 class IDD(Predictor):
@@ -321,6 +340,9 @@ class IDD(Predictor):
             losses = {"diffusion": diffusion_mse(eps, noise, loss_mask)}
         else:
             losses = {"diffusion": diffusion_mse(x0_hat, x0, loss_mask)}
+        if encoded[2] is not None:
+            # fitted on its own, the skip is a linear estimate of E[x_0 | condition] at every step t
+            losses["condition_skip"] = diffusion_mse(encoded[2], x0, loss_mask)
         estimate = self._to_window(x0_hat, window, observed_mask, held)
         return StepOutput(losses=losses, estimate=estimate)
 
