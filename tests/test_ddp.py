@@ -63,3 +63,22 @@ def test_two_gloo_processes_train_in_lockstep_and_only_rank_0_writes(tmp_path):
         assert torch.equal(ranks[1][name], value) and torch.equal(checkpoint["model"][name], value), name
     assert sorted(p.name for p in out_dir.iterdir()) == ["checkpoint.pt", "config.toml", "log.csv",
                                                          "rank0_weights.pt", "rank1_weights.pt"]
+
+
+def test_the_sampler_clip_range_covers_every_ranks_windows(tmp_path):
+    # IDD's x0_bound is a maximum over the training windows: two ranks that each saw half of them must end
+    # with the bound of one process that saw all of them (not with rank 0's half).
+    from test_training import smooth_windows, tiny_config
+
+    from kinpred.training.trainer import train_on_windows
+
+    out_dir = tmp_path / "ddp"
+    out_dir.mkdir()
+    mp.spawn(_worker, args=(2, _free_port(), str(out_dir)), nprocs=2, join=True)
+    torch.set_num_threads(1)
+    windows = smooth_windows()
+    train_on_windows(tiny_config(epochs=1), windows, None, tmp_path / "single", device="cpu", progress=False)
+    ddp = load_checkpoint(out_dir / CHECKPOINT_NAME)["model"]["x0_bound"]
+    single = load_checkpoint(tmp_path / "single" / CHECKPOINT_NAME)["model"]["x0_bound"]
+    assert torch.isfinite(single).all()
+    torch.testing.assert_close(ddp, single, rtol=0, atol=0)

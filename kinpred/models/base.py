@@ -33,6 +33,8 @@ class Predictor(nn.Module):
 
     is_learned: bool = True
     is_stochastic: bool = False
+    # buffers that hold a running maximum over the training windows (multi-process training reduces them)
+    running_maxima: tuple[str, ...] = ()
 
     def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
         """window (B, T, A, D) normalized features; observed_mask (B, T, A) bool."""

@@ -279,6 +279,7 @@ class IDD(Predictor):
 
     is_learned = True
     is_stochastic = True
+    running_maxima = ("x0_bound",)
 
     def __init__(self, config: IDDConfig, dim: int, token_slices: Sequence[slice], observed: int, future: int,
                  agents: int = 2):

@@ -61,6 +61,12 @@ def all_reduce_mean(value: torch.Tensor, context: DistContext) -> torch.Tensor:
     return value / context.world_size
 
 
+def all_reduce_max_(value: torch.Tensor, context: DistContext) -> None:
+    """Replace ``value`` in place by its element-wise maximum over ranks (nothing when alone)."""
+    if context.distributed:
+        dist.all_reduce(value, op=dist.ReduceOp.MAX)
+
+
 def barrier(context: DistContext) -> None:
     if context.distributed:
         dist.barrier()

@@ -24,7 +24,7 @@ from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.checkpoint import (CHECKPOINT_NAME, load_checkpoint, rng_states, save_checkpoint,
                                          seed_everything, set_rng_states)
 from kinpred.training.config import RunConfig, config_from_dict, config_to_dict, dumps_toml, save_config
-from kinpred.training.ddp import all_reduce_mean, barrier, init_distributed, process_device
+from kinpred.training.ddp import all_reduce_max_, all_reduce_mean, barrier, init_distributed, process_device
 from kinpred.training.run import aggregate_samples, make_codec, predict_features, window_masks
 
 LOG_NAME = "log.csv"
@@ -298,8 +298,10 @@ def train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: str
 
     step_module = _TrainingStep(model)
     if context.distributed:
+        # No buffer broadcast: the models' buffers are constants, or running maxima that each rank keeps
+        # over its own windows and that are reduced after every epoch (rank 0's alone would miss the others').
         step_module = nn.parallel.DistributedDataParallel(
-            step_module, device_ids=[device.index] if device.type == "cuda" else None)
+            step_module, device_ids=[device.index] if device.type == "cuda" else None, broadcast_buffers=False)
     masks = window_masks(protocol.window, data.observed, data.delay_frames if data.delayed else None).to(device)
     sampler = DistributedSampler(range(len(train_indices)), num_replicas=context.world_size, rank=context.rank,
                                  shuffle=True, seed=config.seed, drop_last=False)
@@ -340,6 +342,8 @@ def train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: str
                 rate = seen * context.world_size / (time.perf_counter() - started)
                 bar.set_postfix(loss=f"{float(health[0]):.4f}", windows_per_s=f"{rate:.1f}")
                 bar.update(batch * context.world_size)
+        for name in model.running_maxima:
+            all_reduce_max_(getattr(model, name), context)
         lr = optimizer.param_groups[0]["lr"]
         scheduler.step()
         row = {"epoch": epoch + 1, "step": step, "lr": lr,
