@@ -322,7 +322,8 @@ class IDD(Predictor):
 
     def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
         """The "diffusion" loss at a random step: MSE of ε̂ (prediction="eps") or of x̂_0 ("x0") on the
-        unobserved entries ("frames") or on all DCT coefficients ("dct")."""
+        unobserved entries ("frames") or on all DCT coefficients ("dct"); with condition_skip, also the
+        "condition_skip" loss, the MSE of the skip alone against x_0 on the same entries."""
         check_window(window, observed_mask, self.agents, self.dim)
         condition, side_mask, held = self._prepare(window, observed_mask)
         x0 = window if held is None else self._dct(window - held)
@@ -341,9 +342,10 @@ class IDD(Predictor):
             losses = {"diffusion": diffusion_mse(eps, noise, loss_mask)}
         else:
             losses = {"diffusion": diffusion_mse(x0_hat, x0, loss_mask)}
-        if encoded[2] is not None:
+        condition_skip = encoded[2]
+        if condition_skip is not None:
             # fitted on its own, the skip is a linear estimate of E[x_0 | condition] at every step t
-            losses["condition_skip"] = diffusion_mse(encoded[2], x0, loss_mask)
+            losses["condition_skip"] = diffusion_mse(condition_skip, x0, loss_mask)
         estimate = self._to_window(x0_hat, window, observed_mask, held)
         return StepOutput(losses=losses, estimate=estimate)
 
