@@ -6,6 +6,7 @@ import csv
 import os
 import socket
 
+import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
@@ -46,10 +47,17 @@ def _worker(rank: int, world_size: int, port: int, out_dir: str) -> None:
         dist.destroy_process_group()
 
 
-def test_two_gloo_processes_train_in_lockstep_and_only_rank_0_writes(tmp_path):
-    out_dir = tmp_path / "run"
+@pytest.fixture(scope="module")
+def ddp_run(tmp_path_factory):
+    """The run folder of one epoch trained by two gloo processes (spawned once for this module's tests)."""
+    out_dir = tmp_path_factory.mktemp("ddp") / "run"
     out_dir.mkdir()
     mp.spawn(_worker, args=(2, _free_port(), str(out_dir)), nprocs=2, join=True)
+    return out_dir
+
+
+def test_two_gloo_processes_train_in_lockstep_and_only_rank_0_writes(ddp_run):
+    out_dir = ddp_run
     checkpoint = load_checkpoint(out_dir / CHECKPOINT_NAME)
     # 30 windows, batch 8, two ranks of 15 windows each: 2 updates per epoch.
     assert checkpoint["epoch"] == 1 and checkpoint["step"] == 2
@@ -65,20 +73,21 @@ def test_two_gloo_processes_train_in_lockstep_and_only_rank_0_writes(tmp_path):
                                                          "rank0_weights.pt", "rank1_weights.pt"]
 
 
-def test_the_sampler_clip_range_covers_every_ranks_windows(tmp_path):
+def test_the_sampler_clip_range_covers_every_ranks_windows(ddp_run, tmp_path):
     # IDD's x0_bound is a maximum over the training windows: two ranks that each saw half of them must end
     # with the bound of one process that saw all of them (not with rank 0's half).
     from test_training import smooth_windows, tiny_config
 
     from kinpred.training.trainer import train_on_windows
 
-    out_dir = tmp_path / "ddp"
-    out_dir.mkdir()
-    mp.spawn(_worker, args=(2, _free_port(), str(out_dir)), nprocs=2, join=True)
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    windows = smooth_windows()
-    train_on_windows(tiny_config(epochs=1), windows, None, tmp_path / "single", device="cpu", progress=False)
-    ddp = load_checkpoint(out_dir / CHECKPOINT_NAME)["model"]["x0_bound"]
+    try:
+        train_on_windows(tiny_config(epochs=1), smooth_windows(), None, tmp_path / "single", device="cpu",
+                         progress=False)
+    finally:
+        torch.set_num_threads(threads)
+    ddp = load_checkpoint(ddp_run / CHECKPOINT_NAME)["model"]["x0_bound"]
     single = load_checkpoint(tmp_path / "single" / CHECKPOINT_NAME)["model"]["x0_bound"]
     assert torch.isfinite(single).all()
     torch.testing.assert_close(ddp, single, rtol=0, atol=0)
