@@ -6,7 +6,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from kinpred.errors import KinpredError
-from kinpred.losses import (LossWeights, diffusion_mse, fk_position_loss, geodesic_loss, link_length_loss,
+from kinpred.losses import (LossWeights, diffusion_mse, fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss,
                             velocity_loss)
 from kinpred.representations import get_representation
 from kinpred.skeleton import AgentState, ForwardKinematics
@@ -47,6 +47,17 @@ def test_fk_position_loss_is_pelvis_aligned_mean_distance_in_meters():
     moved = moved + torch.tensor([5.0, -1.0, 2.0], dtype=moved.dtype)  # a global shift does not count
     pred = AgentState(moved, target.root_translation, None, target.offsets)
     assert fk_position_loss(pred, target).item() == pytest.approx(0.5 / 20, rel=1e-12)
+
+
+def test_fk_velocity_loss_is_the_pelvis_aligned_displacement_error_by_hand():
+    target = fk_state(1, frames=3)
+    moved = target.positions.clone()
+    moved[..., 1, LEFT_HAND, 0] += 0.2           # the hand 0.2 m off at the middle frame only:
+    moved = moved + torch.tensor([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [-4.0, 0.0, 1.0]],  # pelvis-aligned: no effect
+                                 dtype=moved.dtype)[:, None, :]
+    pred = AgentState(moved, target.root_translation, None, target.offsets)
+    # displacements 0→1 and 1→2 are both 0.2 m off at one joint of 20: mean over 2 steps × 20 joints
+    assert fk_velocity_loss(pred, target).item() == pytest.approx(2 * 0.2 / (2 * 20), rel=1e-12)
 
 
 @pytest.mark.parametrize("name,projection", [("rotmat", "svd"), ("rot6d", "svd"), ("rot6d", "gram_schmidt"),

@@ -7,6 +7,7 @@ import torch
 from kinpred.errors import KinpredError
 from kinpred.models import (MODEL_CONFIGS, IDDConfig, SiMLPeConfig, build_model, delayed_masks, observed_mask)
 from kinpred.models.base import network_ablated
+from kinpred.models.baselines import constant_velocity
 from kinpred.representations import get_representation
 
 O, F, A = 6, 6, 2
@@ -67,6 +68,20 @@ def test_zero_and_constant_velocity_by_hand():
     const = build_model("const_vel", None, 1, (slice(0, 1),), 3, 2).predict(window, mask)
     assert const[0, 0, :, 0, 0].tolist() == [1, 3, 6, 9, 12]
     assert const[0, 0, :, 1, 0].tolist() == [0, 0, 2, 4, 6]
+
+
+def test_constant_velocity_with_a_fading_velocity_by_hand():
+    # CG's last step +3 after frame 2: with γ = 0.5 the future adds 3·0.5, 3·(0.5 + 0.25), 3·(0.875)
+    window = torch.zeros(1, 5, 2, 1)
+    window[0, :3, 0, 0] = torch.tensor([1.0, 3.0, 6.0])
+    mask = observed_mask(5, 3).expand(1, 5, 2)
+    faded = constant_velocity(window, mask, decay=0.5)
+    assert faded[0, 3:, 0, 0].tolist() == [7.5, 8.25]
+    assert constant_velocity(window, mask, decay=1.0)[0, 3:, 0, 0].tolist() == [9.0, 12.0]
+    with pytest.raises(KinpredError, match="decay"):
+        constant_velocity(window, mask, decay=0.0)
+    with pytest.raises(KinpredError, match="prior_velocity_decay"):
+        IDDConfig.fast(prior_velocity_decay=0.9).validate(T)      # only with the Const-Vel prior
 
 
 def test_baselines_follow_a_delayed_mask():

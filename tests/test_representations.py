@@ -250,3 +250,26 @@ def test_normalizer_standardizes_per_agent_and_feature_and_round_trips_through_s
     torch.testing.assert_close(restored.denormalize(normalizer.normalize(features)), features)
     with pytest.raises(KinpredError, match="NaN"):
         Normalizer.fit(torch.full((2, 3, 2, 4), float("nan")))
+
+
+def test_feature_floor_keeps_a_locked_joint_from_being_blown_up_to_unit_variance():
+    """A joint locked up to 1e-3 rad of jitter (a hand, a toe of a generated or fitted skeleton): with the
+    representation's floor its normalized 6D entries stay near 0.1; with the plain 1e-4 floor they would be
+    noise of unit variance that every loss must chase."""
+    rng = np.random.default_rng(12)
+    state = random_state(rng, batch=(40,), frames=6)
+    rotations = state.local_rotations.numpy().copy()
+    jitter = Rotation.from_rotvec(rng.normal(size=(40 * 6, 3)) * 1e-3).as_matrix().reshape(40, 6, 3, 3)
+    rotations[..., 5, :, :] = jitter
+    locked = make_state(HHI_PARENTS, rotations, state.offsets.numpy()[0], state.root_translation.numpy())
+    representation = get_representation("rot6d", HHI_PARENTS)
+    floor = representation.feature_floor
+    assert floor.shape == (representation.dim,)
+    assert torch.all(floor[:3] == 1e-3) and torch.all(floor[3:] == 1e-2)   # meters, then rotation entries
+    assert torch.all(get_representation("position", HHI_PARENTS).feature_floor == 1e-3)
+    features = representation.encode(locked)[..., None, :]                  # (40, 6, 1, D)
+    token = representation.token_slices[5]
+    floored = Normalizer.fit(features, min_std=floor).normalize(features)[..., token]
+    plain = Normalizer.fit(features).normalize(features)[..., token]
+    assert floored.std() < 0.2
+    assert plain.std() > 0.5

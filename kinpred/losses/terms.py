@@ -52,6 +52,13 @@ def fk_position_loss(pred: AgentState, target: AgentState) -> torch.Tensor:
     return torch.linalg.vector_norm(aligned[0] - aligned[1], dim=-1).mean()
 
 
+def fk_velocity_loss(pred: AgentState, target: AgentState) -> torch.Tensor:
+    """Mean Euclidean distance (meters per frame) between the frame-to-frame displacements of pelvis-aligned
+    joint positions (..., T, J, 3): siMLPe's velocity loss, on the decoded positions of any representation."""
+    aligned = [s.positions[..., 1:, :] - s.positions[..., :1, :] for s in (pred, target)]
+    return velocity_loss(aligned[0], aligned[1], time_dim=-3)
+
+
 def geodesic_loss(rotmats_pred: torch.Tensor, rotmats_target: torch.Tensor) -> torch.Tensor:
     """Mean angle (radians) of the relative rotations R_predᵀ R_target, rotations (..., 3, 3)."""
     return geodesic_distance(rotmats_pred, rotmats_target).mean()
@@ -94,6 +101,7 @@ class LossWeights:
 
     diffusion: float = 1.0
     fk_position: float = 0.0
+    fk_velocity: float = 0.0
     geodesic: float = 0.0
     velocity: float = 0.0
     link_length: float = 0.0

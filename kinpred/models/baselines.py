@@ -51,14 +51,21 @@ class ConstantVelocity(_Baseline):
         return constant_velocity(window, observed_mask)
 
 
-def constant_velocity(window: torch.Tensor, observed_mask: torch.Tensor) -> torch.Tensor:
+def constant_velocity(window: torch.Tensor, observed_mask: torch.Tensor, decay: float = 1.0) -> torch.Tensor:
     """(B, T, A, D) Const-Vel of window (B, T, A, D) under observed_mask (B, T, A): observed frames kept,
-    x[t] = x[s] + (t - s) * (x[s] - x[s - 1]) after them, s = the agent's last observed frame before t."""
+    x[t] = x[s] + (t - s) * (x[s] - x[s - 1]) after them, s = the agent's last observed frame before t.
+
+    With decay γ < 1 the velocity fades by γ per frame: x[t] = x[s] + (γ + γ² + … + γ^(t-s)) (x[s] - x[s-1]),
+    which stops after about γ / (1 - γ) frames' worth of the last velocity."""
+    if not 0.0 < decay <= 1.0:
+        raise KinpredError(f"const_vel: decay must be in (0, 1], got {decay}")
     last = last_observed_index(observed_mask)
     previous = (last - 1).clamp(min=0)
     if not bool(torch.gather(observed_mask, 1, previous).all()):
         raise KinpredError("const_vel needs two consecutive observed frames before each predicted span")
     frames = torch.arange(window.shape[1], device=window.device).view(1, -1, 1)
     elapsed = (frames - last).to(window.dtype)[..., None]
+    if decay < 1.0:
+        elapsed = decay * (1.0 - decay ** elapsed.clamp_min(0.0)) / (1.0 - decay)
     held = gather_frames(window, last)
     return held + elapsed * (held - gather_frames(window, previous))

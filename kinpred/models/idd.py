@@ -63,6 +63,9 @@ class IDDConfig:
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
     the Const-Vel extrapolation of each agent's last two observed frames ("const_vel").
+    prior_velocity_decay (const_vel): the Const-Vel prior's velocity fades by this factor per frame (1 = none;
+    kinpred.models.baselines.constant_velocity), so the prior is right in the first frames without running away
+    over a second.
     diffusion_windows (with the mean path): the diffusion loss on only this many windows of each (shuffled)
     batch, 0 = all; the mean path trains on all of them (the denoiser costs most of a step on a CPU).
     """
@@ -87,6 +90,7 @@ class IDDConfig:
     clip_x0: str = "range"
     diffusion_windows: int = 0
     mean_prior: str = "held"
+    prior_velocity_decay: float = 1.0
 
     @classmethod
     def fast(cls, **overrides) -> "IDDConfig":
@@ -113,6 +117,10 @@ class IDDConfig:
             raise KinpredError("idd: diffusion_windows must be >= 0, and > 0 only with the mean path")
         if self.mean_prior not in ("held", "const_vel"):
             raise KinpredError(f"idd: mean_prior must be 'held' or 'const_vel', got {self.mean_prior!r}")
+        if not 0.0 < self.prior_velocity_decay <= 1.0 or (self.prior_velocity_decay < 1.0
+                                                            and self.mean_prior != "const_vel"):
+            raise KinpredError(f"idd: prior_velocity_decay must be in (0, 1], and < 1 only with mean_prior = "
+                               f"'const_vel', got {self.prior_velocity_decay}")
         if self.clip_x0 not in ("range", "none"):
             raise KinpredError(f"idd: clip_x0 must be 'range' or 'none', got {self.clip_x0!r}")
         if self.prediction not in ("eps", "x0"):
@@ -354,7 +362,8 @@ class IDD(Predictor):
         side_mask = torch.einsum("lt,bta->bla", self.dct, self._span(mask))
         if self.mean_path is None:
             return self._dct(held), side_mask, held
-        prior = held if self.config.mean_prior == "held" else constant_velocity(window, observed_mask)
+        prior = (held if self.config.mean_prior == "held"
+                 else constant_velocity(window, observed_mask, self.config.prior_velocity_decay))
         base = prior if self.ablate_network else prior + self.mean_path(held, observed_mask)
         return self._dct((base - held).detach()), side_mask, base
 

@@ -12,6 +12,12 @@ from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.skeleton import AgentState
 
 
+# Spreads below these are numerical noise, not motion: 1 mm for coordinates (meters) and 0.01 (about
+# 0.6 degrees) for the entries of a rotation's encoding.
+POSITION_FLOOR_M = 1e-3
+ROTATION_FLOOR = 1e-2
+
+
 class Representation(ABC):
     """Maps an :class:`AgentState` to features (..., T, dim) and back, for one skeleton tree.
 
@@ -39,6 +45,13 @@ class Representation(ABC):
     def dim(self) -> int:
         """Features per agent and frame."""
         return self.token_slices[-1].stop
+
+    @property
+    def feature_floor(self) -> torch.Tensor:
+        """(dim,) the smallest spread per feature worth standardizing to: the normalizer's lower bound on
+        std. Without it a feature that is constant up to numerical noise (a locked joint's rotation, a
+        canonical-frame coordinate) is blown up to unit variance, and its noise dominates every loss."""
+        return torch.full((self.dim,), POSITION_FLOOR_M)
 
     @abstractmethod
     def encode(self, state: AgentState) -> torch.Tensor:

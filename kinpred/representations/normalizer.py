@@ -27,8 +27,10 @@ class Normalizer:
         self.std = std
 
     @classmethod
-    def fit(cls, features: torch.Tensor | Iterable[torch.Tensor], min_std: float = DEFAULT_MIN_STD) -> "Normalizer":
-        """Statistics over windows and frames of training features (N, T, A, D).
+    def fit(cls, features: torch.Tensor | Iterable[torch.Tensor],
+            min_std: float | torch.Tensor = DEFAULT_MIN_STD) -> "Normalizer":
+        """Statistics over windows and frames of training features (N, T, A, D); std is at least ``min_std``
+        (a number, or one per feature (D,): a representation's ``feature_floor``).
 
         ``features`` is one tensor or an iterable of batches (n, T, A, D), so a whole training split need not
         be in memory at once; sums are accumulated in float64.
@@ -51,7 +53,8 @@ class Normalizer:
         if count == 0:
             raise KinpredError("normalizer needs at least one frame of training features")
         mean = total / count
-        std = (total_sq / count - mean ** 2).clamp_min(0).sqrt().clamp_min(min_std)
+        floor = torch.as_tensor(min_std, dtype=torch.float64)
+        std = torch.maximum((total_sq / count - mean ** 2).clamp_min(0).sqrt(), floor)
         return cls(mean.to(dtype), std.to(dtype))
 
     def normalize(self, features: torch.Tensor) -> torch.Tensor:

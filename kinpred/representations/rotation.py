@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 
 from kinpred.errors import KinpredError
-from kinpred.representations.base import Representation
+from kinpred.representations.base import POSITION_FLOOR_M, ROTATION_FLOOR, Representation
 from kinpred.representations.so3 import check_projection, project_to_so3, rot6d_to_rotmat, rotmat_to_rot6d
 from kinpred.skeleton.rotations import quat_to_rotmat, rotmat_to_quat
 from kinpred.skeleton.skeleton import AgentState
@@ -83,6 +83,13 @@ class RotationRepresentation(Representation):
     def token_slices(self) -> tuple[slice, ...]:
         k = self.encoding.size
         return (slice(0, 3 + k),) + tuple(slice(3 + k * j, 3 + k * (j + 1)) for j in range(1, self.num_joints))
+
+    @property
+    def feature_floor(self) -> torch.Tensor:
+        """(dim,) 1 mm for the root translation, 0.01 for every rotation entry."""
+        floor = torch.full((self.dim,), ROTATION_FLOOR)
+        floor[:3] = POSITION_FLOOR_M
+        return floor
 
     def encode(self, state: AgentState) -> torch.Tensor:
         self._check_state(state)

@@ -63,7 +63,7 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
     frames = config.data.observed + config.data.future
     cg, cr = (random_states(batch_size, frames, generator).to(device) for _ in range(2))
     with torch.no_grad():
-        normalizer = Normalizer.fit(run.codec.encode(cg, cr)[0])
+        normalizer = Normalizer.fit(run.codec.encode(cg, cr)[0], min_std=run.codec.representation.feature_floor)
     masks = window_masks(frames, config.data.observed,
                          config.data.delay_frames if config.data.delayed else None).to(device)
     mask = batch_masks(masks, batch_size)

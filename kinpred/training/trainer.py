@@ -80,24 +80,28 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     sum under "loss".
 
     The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``); the
-    joint-space terms of ``weights`` (fk_position, geodesic, link_length on the decoded future,
+    joint-space terms of ``weights`` (fk_position, fk_velocity, geodesic, link_length on the decoded future,
     feature_velocity on the features) are added where their weight is non-zero.
     """
-    from kinpred.losses import fk_position_loss, geodesic_loss, link_length_loss, velocity_loss
+    from kinpred.losses import fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss, velocity_loss
 
     features, transform = codec.encode(*states)
     target = normalizer.normalize(features)
     model_losses, estimate = step_module(target, mask)
     terms = dict(model_losses)
     total = sum(value * (weights.diffusion if name == "diffusion" else 1.0) for name, value in model_losses.items())
-    joint_space = {"fk_position": weights.fk_position, "geodesic": weights.geodesic,
-                   "link_length": weights.link_length}
+    joint_space = {"fk_position": weights.fk_position, "fk_velocity": weights.fk_velocity,
+                   "geodesic": weights.geodesic, "link_length": weights.link_length}
     if any(joint_space.values()):
         decoded = codec.decode(normalizer.denormalize(estimate), *(state.offsets for state in states), transform)
         future = slice(observed, None)
         pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, states)]
         if weights.fk_position:
             terms["fk_position"] = sum(fk_position_loss(p, t) for p, t in pairs) / len(pairs)
+        if weights.fk_velocity:   # from the last observed frame on, as siMLPe's velocity loss
+            since_last = slice(observed - 1, None)
+            terms["fk_velocity"] = sum(fk_velocity_loss(p.frames(since_last), t.frames(since_last))
+                                       for p, t in zip(decoded, states)) / len(states)
         if weights.geodesic:
             if pairs[0][0].local_rotations is None:
                 raise KinpredError(f"losses.geodesic needs an angle representation, "
@@ -139,7 +143,7 @@ def fit_normalizer(windows, indices: torch.Tensor, codec, batch_size: int, devic
         for start in range(0, len(chosen), batch_size):
             states = windows.get(chosen[start:start + batch_size])
             features.append(codec.encode(*(state.to(device) for state in states))[0])
-    return Normalizer.fit(torch.cat(features))
+    return Normalizer.fit(torch.cat(features), min_std=codec.representation.feature_floor)
 
 
 def _mpjpe_metric():
