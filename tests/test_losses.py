@@ -6,8 +6,8 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from kinpred.errors import KinpredError
-from kinpred.losses import (LossWeights, diffusion_mse, fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss,
-                            velocity_loss)
+from kinpred.losses import (LossWeights, diffusion_mse, fk_position_loss, fk_velocity_loss, geodesic_loss,
+                            link_length_loss, velocity_loss)
 from kinpred.representations import get_representation
 from kinpred.skeleton import AgentState, ForwardKinematics
 from kinpred.skeleton.hhi import HHI_PARENTS
