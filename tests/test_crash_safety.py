@@ -96,7 +96,7 @@ def kill_at(root: Path, process: subprocess.Popen, point: str) -> None:
 def log_rows(run: Path) -> list[dict]:
     with (run / "log.csv").open(newline="") as file:
         # All but the measurements of the process (speed, memory).
-        return [{k: v for k, v in row.items() if k not in ("windows_per_s", "peak_memory_mb")}
+        return [{k: v for k, v in row.items() if k not in ("windows_per_s", "epoch_s", "peak_memory_mb")}
                 for row in csv.DictReader(file)]
 
 

@@ -47,6 +47,13 @@ def test_demo_on_tiny_data_writes_report_export_and_measured_findings(tmp_path, 
     assert "this run, synthetic data" in text and "paper, real HHI-Assist" in text
     for target in re.findall(r"\]\(([^)]+)\)", text):  # every link and picture of the report exists
         assert (out / target).is_file(), target
+    # Each learned row states its training budget: 32 windows at batch 32 for 1 epoch = 1 update, timed.
+    settings = text.split("## Settings of each row")[1].split("\n## ")[0]
+    budget = {cells[0]: cells[-2:] for cells in ([c.strip() for c in line.strip("|").split("|")]
+                                                for line in settings.splitlines() if line.startswith("| "))}
+    assert budget["Zero-Vel"] == ["–", "–"]
+    for name in ("siMLPe", "IDD positions", "IDD 6D + FK"):
+        assert budget[name][0] == "1" and float(budget[name][1]) >= 0, budget[name]
     assert any(f.statement.startswith("IDD 6D + FK (rot6d) keeps link lengths") and f.holds
                for f in outcome.findings)
     # The export table: pinocchio's replay of each exported CSV against the model's prediction, in mm.

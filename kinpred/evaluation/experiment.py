@@ -244,6 +244,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
              progress: bool = True) -> PlanResults:
     """Train or reuse every run of ``plan``, evaluate every entry, write ``<out>/results.json``."""
     from kinpred.data import load_windows
+    from kinpred.training.checkpoint import training_budget
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -264,8 +265,9 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
         row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
                        delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
                        indices=indices, seed=plan.seed)
+        budget = None if entry.baseline is not None else training_budget(out_dir / "runs" / entry.run_key)
         rows.append({"name": entry.name, "paper": entry.paper, "compare": entry.compare,
-                     "baseline": entry.baseline is not None,
+                     "baseline": entry.baseline is not None, "training": budget,
                      "config": None if entry.config is None else str(entry.config), **row})
         write_results(out_dir / RESULTS_NAME, rows)
     return PlanResults(rows, runs, windows)

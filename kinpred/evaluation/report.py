@@ -229,14 +229,24 @@ def _interaction_table(rows: Sequence[dict]) -> str:
             + markdown_table(header, lines))
 
 
+def _training(row: dict) -> list[str]:
+    """[updates, training seconds] of a learned row ("–" for baselines and unknown times)."""
+    budget = row.get("training")
+    if not budget:
+        return ["–", "–"]
+    return [str(budget["updates"]), "–" if budget["seconds"] is None else f"{budget['seconds']:.0f}"]
+
+
 def _settings_table(rows: Sequence[dict]) -> str:
     header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "steps",
-              "delayed"]
+              "delayed", "training updates", "training s"]
     lines = [[row["name"], row["model"], row["representation"], row["split"], str(row["windows"]),
               str(row["samples"]), row["aggregate"] + (" (oracle)" if row.get("oracle") else ""),
               "–" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
-             for row in rows]
-    return "## Settings of each row\n\n" + markdown_table(header, lines)
+             + _training(row) for row in rows]
+    return ("## Settings of each row\n\nTraining: the run's optimizer updates and the wall-clock seconds of its "
+            "training epochs (validation and checkpoints excluded) on this machine.\n\n"
+            + markdown_table(header, lines))
 
 
 def render_report(rows: Sequence[dict], title: str, description: str = "", images: dict[str, str] | None = None,

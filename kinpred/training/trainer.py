@@ -411,6 +411,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
         row = {"epoch": epoch + 1, "step": step, "lr": lr,
                **{name: float(value) / max(seen, 1) for name, value in sums.items()},
                "windows_per_s": seen * context.world_size / (time.perf_counter() - started),
+               "epoch_s": time.perf_counter() - started,
                "peak_memory_mb": peak_memory_mb(device)}
         if context.is_main:
             if len(val_indices):
