@@ -21,5 +21,7 @@ DEFAULT_BODY_MASS_KG = 70.0
 VELOCITY_LIMIT_RAD_S = 10.0
 # How `kinpred index --agents 2` pairs two people's files by name (kinpred.data.dataset): take and agent groups.
 DEFAULT_PAIR_PATTERN = r"(?P<take>.+)_(?P<agent>[^_]+)\.bvh"
+# The same for position files (kinpred index --skeleton): <take>_<agent>.csv or .npz.
+POSITION_PAIR_PATTERN = r"(?P<take>.+)_(?P<agent>[^_]+)\.(csv|npz)"
 # How strongly each synthetic agent responds to its partner (kinpred.data.synth; 0: not beyond its own past).
 DEFAULT_COUPLING = 1.0

@@ -77,3 +77,44 @@ def numpy_fk(parents, offsets: np.ndarray, root: np.ndarray, local: np.ndarray) 
 def z_up_to_y_up(points: np.ndarray) -> np.ndarray:
     """(..., 3) Z-up points seen in a Y-up frame: (x, y, z) -> (x, z, -y)."""
     return np.stack([points[..., 0], points[..., 2], -points[..., 1]], axis=-1)
+
+
+def write_two_person_dataset(root, takes: int = 6, seconds: float = 8.0, noise_mm: float = 2.0,
+                             seed: int = 0) -> dict:
+    """A folder of two-person takes of this skeleton as the documented position CSVs (``take<k>_a.csv``,
+    ``take<k>_b.csv``, millimetres, Z up, a ``frame`` column; the fps is the skeleton's), with ``noise_mm``
+    of Gaussian noise per coordinate and, in every take, dropouts: agent a loses its left wrist for 4
+    frames (filled) and agent b all joints for 12 frames (0.4 s: the take splits there). Agent a of every
+    take is subject "a" (true_offsets(seed)), agent b subject "b" (true_offsets(seed + 1)), 1.5 m to the side.
+
+    Returns {"skeleton": the TOML text, "offsets": {agent: (J, 3) meters}, "frames": frames per take,
+    "b_gap": (start, stop) of agent b's dropout}.
+    """
+    from pathlib import Path
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    frames = int(round(seconds * FPS))
+    rng = np.random.default_rng(seed + 100)
+    offsets = {"a": true_offsets(seed), "b": true_offsets(seed + 1)}
+    b_gap = (frames // 2, frames // 2 + 12)
+    for k in range(takes):
+        for agent, shift in (("a", np.zeros(3)), ("b", np.array([0.0, 1.5, 0.0]))):
+            root_translation, local, _ = true_motion(frames, seed + 10 * k + (agent == "b"))
+            positions = numpy_fk(PARENTS, offsets[agent], root_translation + shift, local) * 1000
+            positions += rng.normal(scale=noise_mm, size=positions.shape)
+            if agent == "a":
+                positions[30:34, NAMES.index("lwrist")] = np.nan
+            else:
+                positions[b_gap[0]:b_gap[1]] = np.nan
+            _write_csv(root / f"take{k}_{agent}.csv", positions)
+    return {"skeleton": skeleton_toml(), "offsets": offsets, "frames": frames, "b_gap": b_gap}
+
+
+def _write_csv(path, positions: np.ndarray) -> None:
+    """The documented position CSV, written here without kinpred: ``frame``, then x, y, z per joint."""
+    header = ["frame"] + [f"{name}_{axis}" for name in NAMES for axis in "xyz"]
+    rows = [",".join(header)]
+    for frame, values in enumerate(positions.reshape(len(positions), -1)):
+        rows.append(",".join([str(frame)] + ["" if np.isnan(v) else f"{v:.4f}" for v in values]))
+    path.write_text("\n".join(rows) + "\n")

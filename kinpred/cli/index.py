@@ -2,8 +2,9 @@
 
 HHI-Assist (the default): ``kinpred index DIR [--skip-bad] [--rebuild]``. Any other BVH recordings:
 ``kinpred index DIR --agents 1|2 [--unit U] [--up y|z] [--split-by COLUMN] [--roles A,B] [--pair-pattern RE]``
-drafts ``DIR/dataset.toml`` and ``DIR/manifest.csv`` (kinpred.data.dataset); once they exist, ``kinpred index
-DIR`` checks them.
+drafts ``DIR/dataset.toml`` and ``DIR/manifest.csv`` (kinpred.data.dataset); with ``--skeleton S.toml`` the
+folder's position files (.csv, .npz; kinpred.data.keypoints) instead of BVH files, in the skeleton's unit and
+up axis. Once they exist, ``kinpred index DIR`` checks them.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from kinpred.choices import DEFAULT_PAIR_PATTERN, UNITS
+from kinpred.choices import DEFAULT_PAIR_PATTERN, POSITION_PAIR_PATTERN, UNITS
 from kinpred.errors import KinpredError
 
 
@@ -36,15 +37,20 @@ def register(subparsers) -> None:
                              "folder under DIR, or the take for files directly in DIR) or take (default group)")
     parser.add_argument("--roles", help="with --agents: comma-separated role names (default person, or the two "
                                         "agent names the pair pattern finds)")
-    parser.add_argument("--pair-pattern", default=DEFAULT_PAIR_PATTERN,
+    parser.add_argument("--pair-pattern",
                         help="with --agents 2: regex on file names with the groups take and agent "
-                             f"(default {DEFAULT_PAIR_PATTERN!r})")
+                             f"(default {DEFAULT_PAIR_PATTERN!r}, with --skeleton {POSITION_PAIR_PATTERN!r})")
+    parser.add_argument("--skeleton", type=Path,
+                        help="with --agents: the files are position files (.csv, .npz) of this skeleton (a TOML "
+                             "file with a [skeleton] table; its unit and up replace --unit and --up)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     if args.agents is not None:
         return _draft(args)
+    if args.skeleton is not None:
+        raise KinpredError("--skeleton goes with --agents (drafting a dataset of position files)")
     from kinpred.data.index import MANIFEST_NAME, index_dataset
     from kinpred.data.manifest import write_manifest
 
@@ -64,9 +70,9 @@ def run(args) -> int:
 
 
 def _draft(args) -> int:
-    from kinpred.data.dataset import (DESCRIPTION_NAME, check_dataset_files, draft_dataset, write_dataset_manifest,
-                                      write_description)
-    from kinpred.data.index import MANIFEST_NAME
+    from kinpred.data.dataset import DESCRIPTION_NAME, draft_dataset, write_dataset_manifest, write_description
+    from kinpred.data.index import MANIFEST_NAME, check_described_files
+    from kinpred.data.keypoints import load_skeleton
 
     description_path, manifest = args.dir / DESCRIPTION_NAME, args.dir / MANIFEST_NAME
     if (description_path.exists() or manifest.exists()) and not args.rebuild:
@@ -74,15 +80,17 @@ def _draft(args) -> int:
                            "or pass --rebuild to draft both again", path=args.dir)
     roles = tuple(role.strip() for role in args.roles.split(",")) if args.roles else None
     unit = args.unit if args.unit in UNITS else _number(args.unit)
+    skeleton = None if args.skeleton is None else load_skeleton(args.skeleton)
     description, takes, columns = draft_dataset(args.dir, args.agents, unit, args.up, args.split_by, roles,
-                                                args.pair_pattern)
-    for warning in check_dataset_files(args.dir, takes, description):
+                                                args.pair_pattern, skeleton)
+    for warning in check_described_files(args.dir, takes, description):
         print(f"warning: {warning}", file=sys.stderr)
     write_description(description_path, description)
     write_dataset_manifest(manifest, takes, columns)
     splits = description.splits
-    print(f"indexed {len(takes)} takes of {args.agents} agent(s) ({', '.join(description.roles)}), unit {unit}, "
-          f"{args.up} up; split by {splits.column}: {len(splits.train)} train, {len(splits.val)} val, "
+    kind = "" if skeleton is None else f" ({skeleton.num_joints}-joint position files)"
+    print(f"indexed {len(takes)} takes{kind} of {args.agents} agent(s) ({', '.join(description.roles)}), unit "
+          f"{description.unit}, {description.up} up; split by {splits.column}: {len(splits.train)} train, {len(splits.val)} val, "
           f"{len(splits.test)} test -> {description_path}, {manifest}")
     return 0
 

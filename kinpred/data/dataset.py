@@ -12,6 +12,12 @@
     [splits]
     column = "group"       # the manifest column that decides the split
     train = ["s01", ...]   # ... by lists of its values; without lists the column holds train/val/test
+    [skeleton]             # optional: the files are position files (CSV/NPZ), not BVH (kinpred.data.keypoints);
+    pelvis = "pelvis"      # the table of kinpred.data.keypoints without unit and up (the top-level ones)
+    [skeleton.parents]
+    ...
+    [fit]                  # optional, with [skeleton]: how positions become motion (PositionFitSpec)
+    tolerance_mm = 10.0
 
 The manifest then has the columns ``take``, the agents' file columns, ``frames``, ``fps`` and any others
 (such as a ``group`` or ``subject`` column). HHI-Assist is the built-in description :data:`HHI_ASSIST`
@@ -26,14 +32,15 @@ import hashlib
 import json
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from kinpred.choices import DEFAULT_PAIR_PATTERN
+from kinpred.choices import DEFAULT_PAIR_PATTERN, POSITION_PAIR_PATTERN
+from kinpred.data.keypoints import KeypointSkeleton, read_keypoints, skeleton_from_table
 from kinpred.data.manifest import parse_frames_and_fps, write_csv_atomically
 from kinpred.errors import KinpredError
-from kinpred.skeleton.bvh import read_bvh_header, unit_scale
+from kinpred.skeleton.bvh import UNITS, read_bvh_header, unit_scale
 from kinpred.skeleton.skeleton import PLAUSIBLE_SIZE_M, rest_size_m
 from kinpred.toml_config import typed_dataclass
 
@@ -67,8 +74,34 @@ class SplitSpec:
 
 
 @dataclass(frozen=True)
+class PositionFitSpec:
+    """How a keypoint dataset's position files become motion (``[fit]``; README "Bring your own keypoints").
+
+    tolerance_mm: a take whose fit residual p95 (any agent) exceeds it is flagged; max_gap_s: longest gap
+    filled; min_confidence: samples below it are missing; min_segment_s: shorter runs of valid frames are
+    dropped; positions_only: ignore the files' orientations (fit by IK); refine: with orientations, also
+    refine the rotations by IK toward the positions (kinpred.data.gaps, kinpred.skeleton.fit).
+    """
+
+    tolerance_mm: float = 10.0
+    max_gap_s: float = 0.25
+    min_confidence: float = 0.5
+    min_segment_s: float = 0.0
+    positions_only: bool = False
+    refine: bool = False
+
+
+_FIT_RANGES = {("fit", "tolerance_mm"): (lambda v: v > 0, "positive"),
+               ("fit", "max_gap_s"): (lambda v: v >= 0, ">= 0"), ("fit", "min_segment_s"): (lambda v: v >= 0, ">= 0")}
+
+
+@dataclass(frozen=True)
 class DatasetDescription:
-    """What kinpred needs to know about a dataset's files (see the module docstring)."""
+    """What kinpred needs to know about a dataset's files (see the module docstring).
+
+    skeleton: for position files, their skeleton (kinpred.data.keypoints, with this unit and up); None for BVH
+    files; fit: how positions become motion.
+    """
 
     name: str = "dataset"
     agents: tuple[AgentSpec, ...] = (AgentSpec("person", "file"),)
@@ -77,6 +110,8 @@ class DatasetDescription:
     pelvis: str | None = None
     splits: SplitSpec = field(default_factory=SplitSpec)
     builtin: bool = False
+    skeleton: KeypointSkeleton | None = None
+    fit: PositionFitSpec = field(default_factory=PositionFitSpec)
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -108,8 +143,11 @@ class DatasetTake:
 
 def dataset_state(description: DatasetDescription) -> dict:
     """What a checkpoint keeps of a description, so that new files are read as the training data were."""
-    return {"name": description.name, "roles": list(description.roles), "unit": description.unit,
-            "up": description.up, "pelvis": description.pelvis, "builtin": description.builtin}
+    state = {"name": description.name, "roles": list(description.roles), "unit": description.unit,
+             "up": description.up, "pelvis": description.pelvis, "builtin": description.builtin}
+    if description.skeleton is not None:
+        state.update(skeleton=skeleton_table(description.skeleton), fit=asdict(description.fit))
+    return state
 
 
 def description_from_state(state: dict | None) -> DatasetDescription:
@@ -118,7 +156,37 @@ def description_from_state(state: dict | None) -> DatasetDescription:
     if state is None or state.get("builtin"):
         return HHI_ASSIST
     agents = tuple(AgentSpec(role, f"{role.lower()}_file") for role in state["roles"])
-    return DatasetDescription(state["name"], agents, state["unit"], state["up"], state["pelvis"])
+    skeleton = state.get("skeleton")
+    if skeleton is not None:
+        skeleton = skeleton_from_table({**skeleton, "unit": state["unit"], "up": state["up"]})
+    return DatasetDescription(state["name"], agents, state["unit"], state["up"], state["pelvis"],
+                              skeleton=skeleton, fit=PositionFitSpec(**state.get("fit", {})))
+
+
+def skeleton_table(skeleton: KeypointSkeleton) -> dict:
+    """The ``[skeleton]`` table of a dataset description (no unit and up: the description's own)."""
+    table: dict = {"pelvis": skeleton.names[0],
+                   "parents": {name: skeleton.names[skeleton.parents[skeleton.names.index(name)]]
+                               for name in skeleton.declared[1:]}}
+    if skeleton.heading is not None:
+        table["heading"] = [skeleton.names[j] for j in skeleton.heading]
+    if skeleton.fps is not None:
+        table["fps"] = skeleton.fps
+    return table
+
+
+def _keypoint_skeleton(table, top: DatasetDescription, path: Path) -> KeypointSkeleton:
+    """The ``[skeleton]`` table read with the description's unit and up (which it must not contradict)."""
+    if not isinstance(table, dict):
+        raise KinpredError("[skeleton] must be a table", path=path)
+    for key in ("unit", "up"):
+        if key in table and table[key] != getattr(top, key):
+            raise KinpredError(f"skeleton.{key}: {table[key]!r} differs from the dataset's {key} "
+                               f"{getattr(top, key)!r}; give it once, at the top", path=path)
+    if top.unit not in UNITS:
+        raise KinpredError(f"unit: a dataset of position files has a unit among {', '.join(UNITS)}, got "
+                           f"{top.unit!r}", path=path)
+    return skeleton_from_table({**table, "unit": top.unit, "up": top.up}, path)
 
 
 def _check_description(description: DatasetDescription, path: Path) -> DatasetDescription:
@@ -155,13 +223,21 @@ def load_description(path: str | Path) -> DatasetDescription:
         raise KinpredError("agents: expected one or two [[agents]] tables with role and column", path=path)
     specs = tuple(typed_dataclass(AgentSpec, table, f"agents[{i}]", path) for i, table in enumerate(agents))
     splits = typed_dataclass(SplitSpec, document.pop("splits", {}), "splits", path)
+    skeleton_document, fit_document = document.pop("skeleton", None), document.pop("fit", None)
     top = typed_dataclass(DatasetDescription, document, "dataset", path)
     if top.builtin:
         raise KinpredError("builtin: only for kinpred's own description of HHI-Assist", path=path)
-    return _check_description(DatasetDescription(top.name, specs, top.unit, top.up, top.pelvis, splits), path)
+    if fit_document is not None and skeleton_document is None:
+        raise KinpredError("[fit] goes with a [skeleton] table (position files)", path=path)
+    skeleton = None if skeleton_document is None else _keypoint_skeleton(skeleton_document, top, path)
+    fit = typed_dataclass(PositionFitSpec, fit_document or {}, "fit", path, _FIT_RANGES)
+    return _check_description(DatasetDescription(top.name, specs, top.unit, top.up, top.pelvis, splits,
+                                                 skeleton=skeleton, fit=fit), path)
 
 
 def _toml(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, str):
         return json.dumps(value)
     if isinstance(value, (list, tuple)):
@@ -181,6 +257,12 @@ def write_description(path: str | Path, description: DatasetDescription) -> Path
     lines += ["", "[splits]", f"column = {_toml(description.splits.column)}"]
     lines += [f"{name} = {_toml(list(getattr(description.splits, name)))}" for name in DATASET_SPLITS
               if description.splits.by_lists]
+    if description.skeleton is not None:
+        table = skeleton_table(description.skeleton)
+        parents = table.pop("parents")
+        lines += ["", "[skeleton]", *(f"{key} = {_toml(value)}" for key, value in table.items()),
+                  "", "[skeleton.parents]", *(f"{_toml(joint)} = {_toml(parent)}" for joint, parent in parents.items()),
+                  "", "[fit]", *(f"{key} = {_toml(value)}" for key, value in asdict(description.fit).items())]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
@@ -302,28 +384,51 @@ def check_dataset_files(root: Path, takes: list[DatasetTake], description: Datas
     return warnings
 
 
-def _bvh_files(root: Path) -> list[Path]:
+POSITION_SUFFIXES = (".csv", ".npz")
+
+
+def data_files(root: Path, suffixes: tuple[str, ...] = (".bvh",)) -> list[Path]:
+    """The files ending in ``suffixes`` under ``root`` (relative paths), not in hidden folders such as the
+    cache, and not the manifest."""
     return sorted(path.relative_to(root) for path in root.rglob("*")
-                  if path.suffix.lower() == ".bvh" and path.is_file()
+                  if path.suffix.lower() in suffixes and path.is_file() and path != root / "manifest.csv"
                   and not any(part.startswith(".") for part in path.relative_to(root).parts))
+
+
+def _frames_and_fps(path: Path, unit, skeleton: KeypointSkeleton | None) -> tuple[int, float]:
+    """A BVH file's (frames, fps) from its header, a position file's by reading it."""
+    if skeleton is None:
+        _, frames, fps = read_bvh_header(path, unit)
+        return frames, fps
+    recording = read_keypoints(path, skeleton)
+    return recording.num_frames, recording.fps
 
 
 def draft_dataset(root: str | Path, agents: int, unit: str | float = "m", up: str = "y",
                   split_by: str = "group", roles: tuple[str, ...] | None = None,
-                  pair_pattern: str = DEFAULT_PAIR_PATTERN) -> tuple[DatasetDescription, list[DatasetTake], list[str]]:
-    """Draft the description, the takes and the manifest columns for the BVH files under ``root``.
+                  pair_pattern: str | None = None, skeleton: KeypointSkeleton | None = None
+                  ) -> tuple[DatasetDescription, list[DatasetTake], list[str]]:
+    """Draft the description, the takes and the manifest columns for the BVH files under ``root`` (or, with
+    ``skeleton``, its position files, .csv or .npz; their unit and up axis are the skeleton's).
 
     One agent: every file is a take. Two agents: files are paired by ``pair_pattern`` (a regex on the file
-    name with the groups ``take`` and ``agent``; the two agent values, sorted, are the agents in order).
-    Each take's ``group`` is its folder under ``root`` (the take's name for files directly in ``root``);
-    the split is a deterministic 80/10/10 by ``split_by`` (a manifest column: group or take).
+    name with the groups ``take`` and ``agent``; the two agent values, sorted, are the agents in order;
+    default ``<take>_<agent>.bvh``, or ``.csv``/``.npz``). Each take's ``group`` is its folder under ``root``
+    (the take's name for files directly in ``root``); the split is a deterministic 80/10/10 by ``split_by``
+    (a manifest column: group or take).
     """
     root = Path(root)
     if agents not in (1, 2):
         raise KinpredError(f"--agents must be 1 or 2, got {agents}")
-    files = _bvh_files(root)
+    if skeleton is not None:
+        unit, up = skeleton.unit, skeleton.up
+        if up not in ("y", "z"):
+            raise KinpredError(f"skeleton.up: a dataset's up axis is y or z, got {up!r}")
+    pair_pattern = pair_pattern or (DEFAULT_PAIR_PATTERN if skeleton is None else POSITION_PAIR_PATTERN)
+    files = data_files(root) if skeleton is None else data_files(root, POSITION_SUFFIXES)
     if not files:
-        raise KinpredError("no BVH files found", path=root)
+        raise KinpredError("no BVH files found" if skeleton is None else "no position files (.csv, .npz) found",
+                           path=root)
     if agents == 1:
         roles = roles or ("person",)
         grouped = {path.with_suffix("").as_posix(): {roles[0]: path} for path in files}
@@ -336,19 +441,20 @@ def draft_dataset(root: str | Path, agents: int, unit: str | float = "m", up: st
     takes = []
     for name, by_role in sorted(grouped.items()):
         first = next(iter(by_role.values()))
-        headers = [read_bvh_header(root / path, unit) for path in by_role.values()]
+        headers = [_frames_and_fps(root / path, unit, skeleton) for path in by_role.values()]
         values = {"take": name, "group": first.parts[0] if len(first.parts) > 1 else name,
-                  "frames": str(min(h[1] for h in headers)), "fps": f"{headers[0][2]:g}"}
+                  "frames": str(min(h[0] for h in headers)), "fps": f"{headers[0][1]:g}"}
         values.update({columns_of[role]: by_role[token].as_posix()
                        for role, token in zip(roles, sorted(by_role))})
         takes.append(DatasetTake(name, tuple(values[columns_of[r]] for r in roles), int(values["frames"]),
-                                 headers[0][2], values))
+                                 headers[0][1], values))
     columns = ["take", "group", *columns_of.values(), "frames", "fps"]
     if split_by not in columns:
         raise KinpredError(f"--split-by must be a manifest column ({', '.join(columns)}), got {split_by!r}")
     lists = draft_split([take.values[split_by] for take in takes])
     description = DatasetDescription(root.resolve().name, tuple(AgentSpec(r, columns_of[r]) for r in roles), unit,
-                                     up, None, SplitSpec(split_by, lists["train"], lists["val"], lists["test"]))
+                                     up, None, SplitSpec(split_by, lists["train"], lists["val"], lists["test"]),
+                                     skeleton=skeleton)
     return _check_description(description, root / DESCRIPTION_NAME), takes, columns
 
 

@@ -12,7 +12,9 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kinpred.data.dataset import DESCRIPTION_NAME, check_dataset_files, load_description, read_dataset_manifest
+from kinpred.data.dataset import (DESCRIPTION_NAME, DatasetDescription, DatasetTake, check_dataset_files,
+                                  load_description, read_dataset_manifest)
+from kinpred.data.keypoint_dataset import check_position_files
 from kinpred.data.manifest import Take, read_manifest
 from kinpred.data.names import TakeFileName, maneuver_from_token, normalize_pair, parse_take_filename
 from kinpred.errors import KinpredError
@@ -165,11 +167,17 @@ def _named_takes(root: Path, collector: _Collector) -> None:
                                      for note, count in sorted(ambiguities.items()))
 
 
+def check_described_files(root: Path, takes: list[DatasetTake], description: DatasetDescription) -> list[str]:
+    """Check a described dataset's files (BVH headers, or position files read whole); warnings."""
+    check = check_dataset_files if description.skeleton is None else check_position_files
+    return check(root, takes, description)
+
+
 def index_dataset(root: str | Path, skip_bad: bool = False, use_manifest: bool = True) -> IndexResult:
     """Index ``root`` (see the module docstring). Writes nothing; ``kinpred index`` writes the manifest.
 
     A dataset with a ``dataset.toml`` (kinpred.data.dataset) is checked by its description: every file's
-    skeleton and unit must agree; the first that does not raises (``skip_bad`` does not apply).
+    skeleton and unit must agree (position files: parse with its skeleton and measure like a person); the first that does not raises (``skip_bad`` does not apply).
 
     ``use_manifest=False`` ignores an existing manifest and indexes from the file names.
 
@@ -182,7 +190,7 @@ def index_dataset(root: str | Path, skip_bad: bool = False, use_manifest: bool =
     if (root / DESCRIPTION_NAME).is_file():
         description = load_description(root / DESCRIPTION_NAME)
         takes = read_dataset_manifest(root / MANIFEST_NAME, description)
-        return IndexResult(takes, [], check_dataset_files(root, takes, description), from_manifest=True)
+        return IndexResult(takes, [], check_described_files(root, takes, description), from_manifest=True)
     collector = _Collector(skip_bad)
     if use_manifest and (root / MANIFEST_NAME).is_file():
         _manifest_takes(root, collector)

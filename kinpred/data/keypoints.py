@@ -468,11 +468,13 @@ def read_segment_files(folder: str | Path, skeleton: KeypointSkeleton, pattern: 
 
 @dataclass
 class RecordingFit:
-    """A recording's gap report and one skeleton fit per kept segment (``segments[k]`` is the frame range
-    ``gaps.segments[k]``), all in kinpred's world frame."""
+    """A recording's gap report, one skeleton fit per kept segment (``segments[k]`` is the frame range
+    ``gaps.segments[k]``) and the positions fitted (F, J, 3): the recording's with the short gaps filled,
+    NaN outside the segments; all in kinpred's world frame."""
 
     gaps: GapReport
     segments: list[SkeletonFit]
+    positions: np.ndarray
 
 
 def fit_recording(recording: KeypointRecording, gap_config: GapConfig = GapConfig(),
@@ -508,4 +510,4 @@ def fit_recording(recording: KeypointRecording, gap_config: GapConfig = GapConfi
                                      offsets, progress))
         except KinpredError as error:
             raise KinpredError(f"frames {start}-{stop - 1}: {error.message}", recording.path) from None
-    return RecordingFit(report, fits)
+    return RecordingFit(report, fits, positions)

@@ -1,8 +1,10 @@
 """Windows of every agent (one or two) for training and evaluation, from a dataset folder with a manifest.
 
 Each take is read once, resampled to the protocol rate, its joint positions computed by FK, and stored
-(cached on disk, kinpred.data.cache). A :class:`WindowSet` keeps every take's frames concatenated along
-time, once, and describes windows as (take, start) pairs; :meth:`WindowSet.get` gathers a batch.
+(cached on disk, kinpred.data.cache); takes of position files are fitted first (kinpred.data.keypoint_dataset)
+and keep only the frames every agent has, in runs that no window crosses. A :class:`WindowSet` keeps every
+take's frames concatenated along time, once, and describes windows as (take, start) pairs;
+:meth:`WindowSet.get` gathers a batch.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from kinpred.data.cache import TakeCache
 from kinpred.data.dataset import (DESCRIPTION_NAME, HHI_ASSIST, DatasetDescription, dataset_split, load_description,
                                   read_dataset_manifest)
 from kinpred.data.index import MANIFEST_NAME
+from kinpred.data.keypoint_dataset import cache_parameters, fitted_skeleton, read_position_take_arrays
 from kinpred.data.manifest import Take, read_manifest
 from kinpred.data.protocol import Protocol
 from kinpred.data.resample import resample_take
@@ -71,7 +74,9 @@ def read_agent_arrays(path: Path, take, protocol: Protocol,
 def loaded_skeleton(path: Path, description: DatasetDescription, names: tuple[str, ...] | None = None) -> Skeleton:
     """The skeleton of a file's header (names, channel orders, End Sites) restricted to the joints the loader
     keeps, ``names`` (default: from the pelvis down); offsets are the header's (replace them with the
-    subject's)."""
+    subject's). Position files: the description's skeleton, zero offsets."""
+    if description.skeleton is not None:
+        return fitted_skeleton(description)
     skeleton = read_bvh_header(path, description.unit)[0]
     if names is None:
         try:
@@ -98,15 +103,27 @@ def read_take_arrays(root: Path, take, protocol: Protocol,
 
 def _cached_take_arrays(root: Path, take, protocol: Protocol, cache: TakeCache,
                         description: DatasetDescription = HHI_ASSIST) -> dict[str, np.ndarray]:
-    described = {} if description.builtin else {"unit": description.unit, "up": description.up,
-                                                 "pelvis": description.pelvis}
+    if description.skeleton is not None:
+        described, read = cache_parameters(description), read_position_take_arrays
+    else:
+        described = {} if description.builtin else {"unit": description.unit, "up": description.up,
+                                                     "pelvis": description.pelvis}
+        read = read_take_arrays
     key = cache.key(tuple(root / name for name in take.files), frames=take.frames,
                     source_fps=take.fps, fps=protocol.fps, **described)
     arrays = cache.load(key)
     if arrays is None:
-        arrays = read_take_arrays(root, take, protocol, description)
+        arrays = read(root, take, protocol, description)
         cache.store(key, arrays)
     return arrays
+
+
+def take_segments(arrays: dict[str, np.ndarray], length: int) -> list[tuple[int, int]]:
+    """The [start, stop) runs of a take's frames that windows may span: a position take's kept runs, else
+    all ``length`` frames."""
+    if "segments" not in arrays:
+        return [(0, length)]
+    return [(int(start), int(stop)) for start, stop in arrays["segments"]]
 
 
 def _open_cache(root: Path, cache_dir: str | Path | None) -> TakeCache:
@@ -136,13 +153,16 @@ def dataset_takes(root: Path, split: str | None = None) -> tuple[DatasetDescript
 class StackedFrames:
     """One agent's frames of K takes, concatenated along time (N frames in all).
 
-    root_translation (N, 3), local_rotations (N, J, 3, 3), positions (N, J, 3), offsets (K, J, 3) one per take.
+    root_translation (N, 3), local_rotations (N, J, 3, 3), positions (N, J, 3), offsets (K, J, 3) one per take;
+    recorded (N, J, 3): for position files, the recorded positions (``positions`` being the fitted motion's),
+    else None.
     """
 
     root_translation: torch.Tensor
     local_rotations: torch.Tensor
     positions: torch.Tensor
     offsets: torch.Tensor
+    recorded: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -174,21 +194,25 @@ class WindowSet:
 
     def to(self, device: torch.device) -> "WindowSet":
         """The same windows with every tensor on ``device`` (``get`` then gathers there, no host copy)."""
-        move = lambda t: t.to(device)  # noqa: E731
+        move = lambda t: None if t is None else t.to(device)  # noqa: E731
         agents = tuple(StackedFrames(*(move(getattr(a, f.name)) for f in dataclasses.fields(a))) for a in self.agents)
         return dataclasses.replace(self, take_first_frame=move(self.take_first_frame),
                                    window_take=move(self.window_take), window_start=move(self.window_start),
                                    agents=agents)
 
-    def get(self, indices: torch.Tensor) -> tuple[AgentState, ...]:
-        """Windows ``indices`` (B,) (a LongTensor or a list) -> one state per agent (HHI-Assist: cg, cr), each
-        positions (B, T, J, 3), root_translation (B, T, 3),
-        local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame."""
+    def _frames(self, indices) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+        """(take per window (B,), every frame of the windows (B * T,), (B, T)) of windows ``indices``."""
         indices = torch.as_tensor(indices, dtype=torch.long, device=self.window_start.device)
         take = self.window_take[indices]
         first = self.take_first_frame[take] + self.window_start[indices]
         frames = (first[:, None] + torch.arange(self.protocol.window, device=first.device)).reshape(-1)
-        shape = (len(indices), self.protocol.window)
+        return take, frames, (len(indices), self.protocol.window)
+
+    def get(self, indices: torch.Tensor) -> tuple[AgentState, ...]:
+        """Windows ``indices`` (B,) (a LongTensor or a list) -> one state per agent (HHI-Assist: cg, cr), each
+        positions (B, T, J, 3), root_translation (B, T, 3),
+        local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame."""
+        take, frames, shape = self._frames(indices)
 
         def gather(stacked: torch.Tensor) -> torch.Tensor:  # index_select: about 2x faster than [frames]
             return stacked.index_select(0, frames).reshape(*shape, *stacked.shape[1:])
@@ -197,6 +221,30 @@ class WindowSet:
                                 gather(agent.local_rotations), agent.offsets.index_select(0, take))
                      for agent in self.agents)
 
+    def recorded(self, indices: torch.Tensor) -> tuple[torch.Tensor, ...] | None:
+        """Windows ``indices`` (B,) -> each agent's recorded positions (B, T, J, 3), for datasets of position
+        files (what predictions are scored against); None for the others (the recorded motion is ``get``'s)."""
+        if any(agent.recorded is None for agent in self.agents):
+            return None
+        _, frames, shape = self._frames(indices)
+        return tuple(agent.recorded.index_select(0, frames).reshape(*shape, *agent.recorded.shape[1:])
+                     for agent in self.agents)
+
+
+def _take_layout(root: Path, takes: list, protocol: Protocol, cache: TakeCache, description: DatasetDescription,
+                 split: str, progress: bool) -> tuple[list[int], list[list[tuple[int, int]]]]:
+    """Each take's frames at the protocol rate and its runs that windows may span. BVH takes: from the
+    manifest; position takes: from their fitted arrays (fitted and cached here, once)."""
+    if description.skeleton is None:
+        lengths = [protocol.frames_at_fps(take.frames, take.fps) for take in takes]
+        return lengths, [[(0, length)] for length in lengths]
+    lengths, segments = [], []
+    for take in tqdm(takes, desc=f"fitting {split} takes", unit="take", disable=not progress):
+        arrays = _cached_take_arrays(root, take, protocol, cache, description)
+        lengths.append(len(arrays[f"{description.roles[0].lower()}_positions"]))
+        segments.append(take_segments(arrays, lengths[-1]))
+    return lengths, segments
+
 
 def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
                  cache_dir: str | Path | None = None, progress: bool = True) -> WindowSet:
@@ -204,19 +252,21 @@ def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
     described dataset: train, val or test of its ``dataset.toml``).
 
     Reads ``root/manifest.csv`` (run ``kinpred index`` first), then each take from the cache
-    (default ``root/.kinpred_cache``) or from its BVH files. Takes shorter than one window add no windows.
+    (default ``root/.kinpred_cache``) or from its files. Takes shorter than one window add no windows;
+    position takes add windows only inside their kept runs of frames.
     """
     root = Path(root)
     description, takes = dataset_takes(root, split)
     if not takes:
         raise KinpredError(f"{MANIFEST_NAME} has no takes of split {split!r}", path=root)
     roles = tuple(role.lower() for role in description.roles)
-    lengths = [protocol.frames_at_fps(take.frames, take.fps) for take in takes]
-    first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    total = int(sum(lengths))
+    fields = _FIELDS if description.skeleton is None else (*_FIELDS, "recorded")
     stacked, tree = None, None
     cache = _open_cache(root, cache_dir)
     try:
+        lengths, segments = _take_layout(root, takes, protocol, cache, description, split, progress)
+        first = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        total = int(sum(lengths))
         for k, take in enumerate(tqdm(takes, desc=f"loading {split} takes", unit="take", disable=not progress)):
             arrays = _cached_take_arrays(root, take, protocol, cache, description)
             take_tree = (tuple(arrays["parents"].tolist()), tuple(arrays["names"].tolist()))
@@ -224,8 +274,9 @@ def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
                 tree, joints = take_tree, len(take_tree[0])
                 # Filled in place, take by take: the full dataset is held once, never twice during concatenation.
                 shapes = {"root_translation": (total, 3), "local_rotations": (total, joints, 3, 3),
-                          "positions": (total, joints, 3), "offsets": (len(takes), joints, 3)}
-                stacked = {role: {field: torch.empty(shape, dtype=torch.float32) for field, shape in shapes.items()}
+                          "positions": (total, joints, 3), "offsets": (len(takes), joints, 3),
+                          "recorded": (total, joints, 3)}
+                stacked = {role: {field: torch.empty(shapes[field], dtype=torch.float32) for field in fields}
                            for role in roles}
             elif take_tree != tree:
                 raise KinpredError(f"take {take.name} has another skeleton ({len(take_tree[0])} joints) than "
@@ -233,30 +284,38 @@ def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
                                    path=root / take.files[0])
             frames = slice(int(first[k]), int(first[k]) + lengths[k])
             for role in roles:
-                for field in _FIELDS:
+                for field in fields:
                     target = stacked[role][field][k] if field == "offsets" else stacked[role][field][frames]
                     target.copy_(torch.from_numpy(arrays[f"{role}_{field}"]))
     finally:
         cache.save()
-    starts = [(k, start) for k, length in enumerate(lengths) for start in protocol.window_starts(length)]
+    starts = [(k, begin + start) for k, runs in enumerate(segments) for begin, stop in runs
+              for start in protocol.window_starts(stop - begin)]
     window = torch.tensor(starts, dtype=torch.long).reshape(-1, 2)
     return WindowSet(takes, protocol, tree[0], torch.from_numpy(first).long(), window[:, 0].clone(),
                      window[:, 1].clone(), tuple(StackedFrames(**stacked[role]) for role in roles),
                      description.roles, tree[1], description)
 
 
-def load_take(root: str | Path, take, protocol: Protocol = Protocol(),
-              cache_dir: str | Path | None = None) -> tuple[AgentState, ...]:
-    """A whole take at the protocol rate, one state per agent (HHI-Assist: cg, cr): positions (T, J, 3),
-    root_translation (T, 3), local_rotations (T, J, 3, 3), offsets (J, 3), float32, world frame. Cached
-    like :func:`load_windows`."""
+def load_take_arrays(root: str | Path, take, protocol: Protocol = Protocol(),
+                     cache_dir: str | Path | None = None) -> dict[str, np.ndarray]:
+    """A whole take's arrays at the protocol rate (:func:`read_take_arrays`'s, or for position files
+    kinpred.data.keypoint_dataset's), from the cache like :func:`load_windows`."""
     root = Path(root)
     description = dataset_description(root)
     cache = _open_cache(root, cache_dir)
     try:
-        arrays = _cached_take_arrays(root, take, protocol, cache, description)
+        return _cached_take_arrays(root, take, protocol, cache, description)
     finally:
         cache.save()
+
+
+def load_take(root: str | Path, take, protocol: Protocol = Protocol(),
+              cache_dir: str | Path | None = None) -> tuple[AgentState, ...]:
+    """A whole take at the protocol rate, one state per agent (HHI-Assist: cg, cr): positions (T, J, 3),
+    root_translation (T, 3), local_rotations (T, J, 3, 3), offsets (J, 3), float32, world frame (position
+    files: the fitted motion of the kept frames). Cached like :func:`load_windows`."""
+    arrays = load_take_arrays(root, take, protocol, cache_dir)
     return tuple(AgentState(*(torch.from_numpy(arrays[f"{role.lower()}_{field}"])
                               for field in ("positions", "root_translation", "local_rotations", "offsets")))
-                 for role in description.roles)
+                 for role in dataset_description(Path(root)).roles)
