@@ -46,6 +46,6 @@ def bench_windows(root: str | Path, split: str = "train", protocol: Protocol = P
         windows.get(batch)
     get_s = time.perf_counter() - start
     tensors = [getattr(agent, name) for agent in windows.agents for name in agent.__dataclass_fields__]
-    memory = sum(t.element_size() * t.nelement() for t in tensors)
+    memory = sum(t.element_size() * t.nelement() for t in tensors if t is not None)
     return WindowBenchResult(split, len(windows.takes), int(windows.agents[0].positions.shape[0]), len(windows),
                              memory / 2**20, build_s, cached_s, batch_size, batch_size * batches / get_s)

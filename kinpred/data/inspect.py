@@ -1,5 +1,6 @@
 """What a dataset folder holds: takes, pairs, tasks and maneuvers (HHI-Assist) or the description's agents,
-unit and skeleton (a dataset.toml), durations, windows per split."""
+unit and skeleton (a dataset.toml), durations, windows per split; for position files also each take's fit
+residuals, gaps and whether it is above the tolerance."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from kinpred.data.index import MANIFEST_NAME, index_dataset
 from kinpred.data.manifest import TASKS, Take
 from kinpred.data.protocol import Protocol, official_window_count
 from kinpred.data.splits import SPLIT_NAMES, split_takes, unassigned_takes
-from kinpred.data.windows import loaded_skeleton
+from kinpred.data.keypoint_dataset import fit_report, fitted_skeleton
+from kinpred.data.windows import load_take_arrays, loaded_skeleton, take_segments
 from kinpred.skeleton.skeleton import rest_size_m
 
 
@@ -22,19 +24,61 @@ def _durations(takes: list[Take]) -> dict[str, float]:
     return {"mean": sum(seconds) / len(seconds), "min": min(seconds), "max": max(seconds)}
 
 
+def _position_takes(root: Path, takes: list, protocol: Protocol, description) -> dict[str, dict]:
+    """Per take of position files (fitted, or from the cache): its fit report (kinpred.data.keypoint_dataset)
+    with ``runs``, its kept runs of frames at the protocol rate, and ``offsets``, the first agent's (J, 3)."""
+    from tqdm.auto import tqdm
+
+    reports = {}
+    for take in tqdm(takes, desc="fitting takes", unit="take"):
+        arrays = load_take_arrays(root, take, protocol)
+        length = len(arrays[f"{description.roles[0].lower()}_positions"])
+        reports[take.name] = {**fit_report(arrays), "runs": take_segments(arrays, length),
+                              "offsets": arrays[f"{description.roles[0].lower()}_offsets"]}
+    return reports
+
+
+def _run_lengths(take, protocol: Protocol, fits: dict | None) -> list[int]:
+    """The frames at the protocol rate of each run of ``take`` that windows may span."""
+    if fits is None:
+        return [protocol.frames_at_fps(take.frames, take.fps)]
+    return [stop - start for start, stop in fits[take.name]["runs"]]
+
+
+def _fit_warnings(fits: dict) -> list[str]:
+    lines = []
+    for name, report in fits.items():
+        for role, agent in report["agents"].items():
+            if agent["flagged"]:
+                lines.append(f"take {name} {role}: fit residual p95 {agent['p95_mm']:.1f} mm is above the "
+                             f"{report['tolerance_mm']:g} mm tolerance")
+        if not report["kept_frames"]:
+            lines.append(f"take {name}: no frame where every agent is valid; it adds no windows")
+    return lines
+
+
 def inspect_described(root: Path, protocol: Protocol = Protocol()) -> dict:
     """Summary of a dataset with a ``dataset.toml``: its description, skeleton, takes, rates and windows per
-    split (train, val, test) at the protocol rate."""
+    split (train, val, test) at the protocol rate; for position files each take's fit (``fits``)."""
     description = load_description(root / DESCRIPTION_NAME)
     result = index_dataset(root)
     takes = result.takes
+    fits = _position_takes(root, takes, protocol, description) if description.skeleton is not None else None
     skeleton = loaded_skeleton(root / takes[0].files[0], description) if takes else None
+    if fits and takes:
+        skeleton = fitted_skeleton(description, fits[takes[0].name].pop("offsets"))
+    for report in (fits or {}).values():
+        report.pop("offsets", None)
     splits = {}
     for split in DATASET_SPLITS:
         chosen = dataset_split(takes, split, description)
-        lengths = [protocol.frames_at_fps(take.frames, take.fps) for take in chosen]
-        splits[split] = {"takes": len(chosen), "windows": sum(len(protocol.window_starts(n)) for n in lengths),
-                         "takes_shorter_than_a_window": sum(n < protocol.window for n in lengths)}
+        runs = [_run_lengths(take, protocol, fits) for take in chosen]
+        splits[split] = {"takes": len(chosen),
+                         "windows": sum(len(protocol.window_starts(n)) for lengths in runs for n in lengths),
+                         "takes_shorter_than_a_window": sum(max(lengths) < protocol.window for lengths in runs)}
+    extra = {} if fits is None else {"fit_tolerance_mm": description.fit.tolerance_mm, "fits": fits,
+                                     "flagged_takes": sorted(name for name, report in fits.items()
+                                                             if any(a["flagged"] for a in report["agents"].values()))}
     return {"root": str(root), "source": f"{DESCRIPTION_NAME} + {MANIFEST_NAME}", "name": description.name,
             "agents": list(description.roles), "unit": description.unit, "up": description.up,
             "joints": None if skeleton is None else skeleton.num_joints,
@@ -43,7 +87,8 @@ def inspect_described(root: Path, protocol: Protocol = Protocol()) -> dict:
             "size_m": None if skeleton is None else rest_size_m(skeleton),
             "takes": len(takes), "fps": sorted({take.fps for take in takes}),
             "duration_s": _durations(takes) if takes else None, "protocol": asdict(protocol),
-            "split_by": description.splits.column, "splits": splits, "warnings": result.warnings}
+            "split_by": description.splits.column, "splits": splits, **extra,
+            "warnings": result.warnings + ([] if fits is None else _fit_warnings(fits))}
 
 
 def format_described_report(info: dict) -> str:
@@ -62,8 +107,27 @@ def format_described_report(info: dict) -> str:
         short = entry["takes_shorter_than_a_window"]
         extra = f", {_count(short, 'take')} shorter than one window" if short else ""
         lines.append(f"  {split:<6} {entry['takes']:>5} takes {entry['windows']:>8} windows{extra}")
+    if "fits" in info:
+        lines += _format_fits(info)
     lines += [f"warning: {warning}" for warning in info["warnings"]]
     return "\n".join(lines)
+
+
+def _format_fits(info: dict) -> list[str]:
+    """One line per take and agent: the fit's residual (mm, kept frames, at the files' rate) and gaps."""
+    lines = [f"fit residual per take and agent (mm over the kept frames; flagged above p95 "
+             f"{info['fit_tolerance_mm']:g} mm); gaps:"]
+    for name, report in info["fits"].items():
+        for role, agent in report["agents"].items():
+            gaps = agent["gaps"]
+            residual = ("no kept frames" if agent["mean_mm"] is None else
+                        f"{agent['method']} mean {agent['mean_mm']:.2f} p95 {agent['p95_mm']:.2f} "
+                        f"max {agent['max_mm']:.2f}{'  FLAGGED' if agent['flagged'] else ''}")
+            lines.append(f"  {name} {role}: {residual}; {gaps['missing_samples']} missing samples, "
+                         f"{gaps['filled_gaps']} gaps filled, {gaps['long_gaps']} too long, "
+                         f"{agent['valid_frames']}/{report['frames']} frames valid, {report['kept_frames']} kept "
+                         f"(both agents)")
+    return lines
 
 
 def inspect_dataset(root: str | Path, protocol: Protocol = Protocol()) -> dict:

@@ -310,12 +310,17 @@ def load_take_arrays(root: str | Path, take, protocol: Protocol = Protocol(),
         cache.save()
 
 
-def load_take(root: str | Path, take, protocol: Protocol = Protocol(),
-              cache_dir: str | Path | None = None) -> tuple[AgentState, ...]:
-    """A whole take at the protocol rate, one state per agent (HHI-Assist: cg, cr): positions (T, J, 3),
-    root_translation (T, 3), local_rotations (T, J, 3, 3), offsets (J, 3), float32, world frame (position
-    files: the fitted motion of the kept frames). Cached like :func:`load_windows`."""
-    arrays = load_take_arrays(root, take, protocol, cache_dir)
+def take_states(arrays: dict[str, np.ndarray], roles: tuple[str, ...]) -> tuple[AgentState, ...]:
+    """One state per agent of a take's arrays (:func:`load_take_arrays`): positions (T, J, 3),
+    root_translation (T, 3), local_rotations (T, J, 3, 3), offsets (J, 3)."""
     return tuple(AgentState(*(torch.from_numpy(arrays[f"{role.lower()}_{field}"])
                               for field in ("positions", "root_translation", "local_rotations", "offsets")))
-                 for role in dataset_description(Path(root)).roles)
+                 for role in roles)
+
+
+def load_take(root: str | Path, take, protocol: Protocol = Protocol(),
+              cache_dir: str | Path | None = None) -> tuple[AgentState, ...]:
+    """A whole take at the protocol rate, one state per agent (HHI-Assist: cg, cr), as :func:`take_states`,
+    float32, world frame (position files: the fitted motion of the kept frames). Cached like
+    :func:`load_windows`."""
+    return take_states(load_take_arrays(root, take, protocol, cache_dir), dataset_description(Path(root)).roles)

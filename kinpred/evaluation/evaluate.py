@@ -12,7 +12,14 @@ The row's schema is fixed (see the README's "Evaluation" section)::
      "link_length_trace_mm": {"windows", "observed", "CG": {"<link>": {"mean": [T], "std": [T]}}, "CR": ...},
      "plausibility": {"CG": {"model": {...}, "ground_truth": {...}}, "CR": ...},
      two agents only: "root_mm": {"CG": {horizons, "avg"}, "CR": ...}, "relative_pelvis_mm": {horizons, "avg"},
-     "contact_mm": {"avg", "windows", "threshold_m"}}
+     "contact_mm": {"avg", "windows", "threshold_m"},
+     datasets of position files only: "fit_residual_mm": {"CG": {the horizons}, "CR": ...}}
+
+On a dataset of position files (kinpred.data.keypoint_dataset) models see and learn the fitted motion, but
+every position figure (MPJPE, the probabilistic and interaction metrics) is scored against the recorded
+positions; ``fit_residual_mm`` is the fitted motion's own MPJPE against them on the same windows and frames
+(what a perfect angle model would score), so that fitting error is not read as prediction error. The link
+and plausibility figures use the fitted skeleton.
 
 ``mean_abs``/``std`` follow the paper: |length at a predicted frame - length at the last observed frame|,
 mean and std over all windows, future frames and links; the ``_vs_calibrated`` pair compares with the
@@ -88,10 +95,12 @@ class _AgentAccumulator:
         self.trace = _Moments(window * len(self.trace_links))
 
     def add(self, predicted: AgentState, truth: AgentState, observed: int, parents: Sequence[int],
-            in_trace: torch.Tensor) -> None:
-        """predicted: the future (B, F, J, 3); truth: the whole window (B, T, J, 3); in_trace: (B,) bool."""
+            in_trace: torch.Tensor, scored: torch.Tensor | None = None) -> None:
+        """predicted: the future (B, F, J, 3); truth: the whole window (B, T, J, 3); in_trace: (B,) bool;
+        scored: the positions (B, T, J, 3) the MPJPE is against (default the truth's)."""
         future = predicted.positions.shape[-3]
-        target = truth.positions[:, observed:observed + future].to(predicted.positions.device)
+        scored = truth.positions if scored is None else scored
+        target = scored[:, observed:observed + future].to(predicted.positions.device)
         self.errors.add(pose_errors_mm(predicted.positions, target))
         predicted_lengths = link_lengths(predicted.positions, parents)            # (B, F, L)
         last_observed = link_lengths(truth.positions[:, observed - 1], parents)  # (B, L)
@@ -201,22 +210,32 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     plausibility: list[PlausibilityAccumulator | None] = [None] * len(agents)
     interaction = (InteractionAccumulator(protocol.future, parents, agents, windows.joint_names)
                    if len(agents) == 2 else None)
+    fit_residuals = [_Moments(protocol.future) for _ in agents]
+    has_recorded = windows.recorded(indices[:1]) is not None
     with network_ablated(run.model, ablate == "network"), torch.random.fork_rng(), torch.no_grad(), \
             tqdm(total=len(indices), unit="window", desc=f"evaluate {run.name}", disable=not progress) as bar:
         torch.manual_seed(seed)
         for start in range(0, len(indices), batch_size):
-            states = windows.get(indices[start:start + batch_size])
+            batch = indices[start:start + batch_size]
+            states = windows.get(batch)
+            recorded = windows.recorded(batch)
+            scored = states if recorded is None else tuple(
+                AgentState(positions, state.root_translation, state.local_rotations, state.offsets)
+                for positions, state in zip(recorded, states))
             predicted, drawn = predict_future(run, states, samples, aggregate, steps, delayed)
             for agent, (accumulator, truth, prediction) in enumerate(zip(accumulators, states, predicted)):
                 accumulator.add(prediction, truth, protocol.observed, parents,
-                                in_trace[start:start + batch_size])
+                                in_trace[start:start + batch_size], scored[agent].positions)
                 plausibility[agent] = plausibility[agent] or PlausibilityAccumulator(
                     window_skeleton(windows.joint_names, parents, truth.offsets[0]), protocol.fps)
                 plausibility[agent].add(prediction, truth, protocol.observed)
-            for accumulator, truth, agent_samples in zip(probabilistic, states, drawn):
+                if recorded is not None:
+                    fit_residuals[agent].add(pose_errors_mm(truth.positions[:, protocol.observed:],
+                                                            recorded[agent][:, protocol.observed:]))
+            for accumulator, truth, agent_samples in zip(probabilistic, scored, drawn):
                 accumulator.add(agent_samples.positions, truth.positions[:, protocol.observed:])
             if interaction is not None:
-                interaction.add(predicted, states, protocol.observed)
+                interaction.add(predicted, scored, protocol.observed)
             bar.update(len(states[0].positions))
     summaries = [accumulator.summary(protocol.fps, names) for accumulator in accumulators]
     probabilistic_summaries = [p.summary(protocol.fps) for p in probabilistic]
@@ -243,4 +262,6 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
                                  **by_agent("trace")},
         "plausibility": {agent: p.summary() for agent, p in zip(agents, plausibility)},
         **({} if interaction is None else interaction.summary(protocol.fps)),
+        **({"fit_residual_mm": {agent: mpjpe_at_horizons(residual.columns()[0].tolist(), protocol.fps)
+                                for agent, residual in zip(agents, fit_residuals)}} if has_recorded else {}),
     }

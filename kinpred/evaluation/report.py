@@ -304,7 +304,10 @@ def format_row(row: dict) -> str:
         links = row["link_length_mm"][agent]
         lines.append(f"  {agent} mm " + " ".join(f"{row['mpjpe_mm'][agent][k]:7.1f}" for k in _HORIZON_KEYS)
                      + f"   {_link(links['mean_abs'])} / {_link(links['mean_abs_vs_calibrated'])}")
-        for key, label in (("energy_score_mm", "ES"), ("apd_mm", "APD"), ("best_of_n_mm", "best-of-N (oracle)")):
+        for key, label in (("energy_score_mm", "ES"), ("apd_mm", "APD"), ("best_of_n_mm", "best-of-N (oracle)"),
+                           ("fit_residual_mm", "fit residual")):
             if key in row:
                 lines.append(f"  {agent} {label} mm " + " ".join(f"{row[key][agent][k]:7.1f}" for k in _HORIZON_KEYS))
+    if "fit_residual_mm" in row:
+        lines.append("  (MPJPE against the recorded positions; the fit residual, the fitted motion's own, is beside it)")
     return "\n".join(lines)

@@ -41,19 +41,28 @@ def _unbatched(state: AgentState) -> AgentState:
 def export_take_prediction(run, data_dir: str | Path, take, out_dir: str | Path, at: float | None = None,
                            config: ExportConfig = ExportConfig()) -> list[AgentExport]:
     """Predict the second after ``at`` seconds (default: mid-take) of ``take`` from the one before it with
-    ``run`` (a :class:`kinpred.training.Run`) and export every agent into ``out_dir``."""
-    from kinpred.data import load_take
+    ``run`` (a :class:`kinpred.training.Run`) and export every agent into ``out_dir``. A take of position
+    files counts its kept frames only (kinpred.data.keypoint_dataset), and its default is the middle of its
+    longest run of them; the observed second must lie in one run."""
     from kinpred.data.protocol import Protocol
+    from kinpred.data.windows import dataset_description, load_take_arrays, take_segments, take_states
 
     data_dir = Path(data_dir)
     p = run.protocol
     protocol = Protocol(take.fps, p.fps, p.observed, p.future, p.stride)
-    states = load_take(data_dir, take, protocol)
+    arrays = load_take_arrays(data_dir, take, protocol)
+    states = take_states(arrays, dataset_description(data_dir).roles)
     frames = states[0].positions.shape[0]
-    end = frames // 2 if at is None else round(at * protocol.fps)
+    runs = take_segments(arrays, frames)
+    longest = max(runs, key=lambda run_: run_[1] - run_[0]) if runs else (0, 0)
+    end = (longest[0] + longest[1]) // 2 if at is None else round(at * protocol.fps)
     if not protocol.observed <= end <= frames:
         raise KinpredError(f"the prediction time must be between {protocol.observed / protocol.fps:g} s and "
                            f"{frames / protocol.fps:g} s for take {take.take!r}, got {end / protocol.fps:g} s")
+    if not any(start <= end - protocol.observed and end <= stop for start, stop in runs):
+        raise KinpredError(f"take {take.take!r}: the second before {end / protocol.fps:g} s spans a gap of the "
+                           f"recording; its runs of kept frames: "
+                           + ", ".join(f"{a / protocol.fps:g}-{b / protocol.fps:g} s" for a, b in runs))
     # The model reads only the observed frames; future frames past the take's end repeat its last one.
     window = torch.clamp(torch.arange(end - protocol.observed, end + protocol.future), max=frames - 1)
     observed = [state.frames(slice(end - protocol.observed, end)) for state in states]
