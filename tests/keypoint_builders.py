@@ -80,15 +80,17 @@ def z_up_to_y_up(points: np.ndarray) -> np.ndarray:
 
 
 def write_two_person_dataset(root, takes: int = 6, seconds: float = 8.0, noise_mm: float = 2.0,
-                             seed: int = 0) -> dict:
+                             seed: int = 0, noisy_take: int | None = None, noisy_mm: float = 8.0) -> dict:
     """A folder of two-person takes of this skeleton as the documented position CSVs (``take<k>_a.csv``,
     ``take<k>_b.csv``, millimetres, Z up, a ``frame`` column; the fps is the skeleton's), with ``noise_mm``
-    of Gaussian noise per coordinate and, in every take, dropouts: agent a loses its left wrist for 4
-    frames (filled) and agent b all joints for 12 frames (0.4 s: the take splits there). Agent a of every
-    take is subject "a" (true_offsets(seed)), agent b subject "b" (true_offsets(seed + 1)), 1.5 m to the side.
+    of Gaussian noise per coordinate (``noisy_mm`` for agent b of take ``noisy_take``) and, in every take,
+    dropouts: agent a loses its left wrist for 4 frames (filled) and agent b all joints for 12 frames (0.4 s:
+    the take splits there). Agent a of every take is subject "a" (true_offsets(seed)), agent b subject "b"
+    (true_offsets(seed + 1)), 1.5 m to the side.
 
     Returns {"skeleton": the TOML text, "offsets": {agent: (J, 3) meters}, "frames": frames per take,
-    "b_gap": (start, stop) of agent b's dropout}.
+    "b_gap": (start, stop) of agent b's dropout, "truth": {(k, agent): noise-free positions (F, J, 3) m, Z up},
+    "written": {(k, agent): the positions written (F, J, 3) mm, NaN where dropped}}.
     """
     from pathlib import Path
 
@@ -98,17 +100,21 @@ def write_two_person_dataset(root, takes: int = 6, seconds: float = 8.0, noise_m
     rng = np.random.default_rng(seed + 100)
     offsets = {"a": true_offsets(seed), "b": true_offsets(seed + 1)}
     b_gap = (frames // 2, frames // 2 + 12)
+    truth, written = {}, {}
     for k in range(takes):
         for agent, shift in (("a", np.zeros(3)), ("b", np.array([0.0, 1.5, 0.0]))):
             root_translation, local, _ = true_motion(frames, seed + 10 * k + (agent == "b"))
-            positions = numpy_fk(PARENTS, offsets[agent], root_translation + shift, local) * 1000
-            positions += rng.normal(scale=noise_mm, size=positions.shape)
+            truth[k, agent] = numpy_fk(PARENTS, offsets[agent], root_translation + shift, local)
+            noise = noisy_mm if (k, agent) == (noisy_take, "b") else noise_mm
+            positions = truth[k, agent] * 1000 + rng.normal(scale=noise, size=truth[k, agent].shape)
             if agent == "a":
                 positions[30:34, NAMES.index("lwrist")] = np.nan
             else:
                 positions[b_gap[0]:b_gap[1]] = np.nan
             _write_csv(root / f"take{k}_{agent}.csv", positions)
-    return {"skeleton": skeleton_toml(), "offsets": offsets, "frames": frames, "b_gap": b_gap}
+            written[k, agent] = positions
+    return {"skeleton": skeleton_toml(), "offsets": offsets, "frames": frames, "b_gap": b_gap, "truth": truth,
+            "written": written}
 
 
 def _write_csv(path, positions: np.ndarray) -> None:
