@@ -124,9 +124,12 @@ def run(args) -> int:
         if value is not None and value < 1:
             raise KinpredError(f"{name} must be at least 1, got {value}")
     predictor = load_run(args.run, resolve_device(args.device))
+    description = description_from_state(predictor.dataset)
+    if description.skeleton is not None:
+        raise KinpredError("this run was trained on position files, which need their dataset's fit; predict a "
+                           "take of it with `kinpred export --run RUN --data DIR --take TAKE`", path=args.run)
     paths = input_files(args, predictor.roles)
-    windows, skeletons, start_s = observed_window(paths, args.at, predictor.protocol,
-                                                  description_from_state(predictor.dataset))
+    windows, skeletons, start_s = observed_window(paths, args.at, predictor.protocol, description)
     futures = predictor.predict(*windows, samples=args.samples, steps=args.steps)
     args.out.mkdir(parents=True, exist_ok=True)
     observed = predictor.protocol.observed
