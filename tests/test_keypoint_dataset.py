@@ -165,3 +165,31 @@ def test_a_bad_position_file_is_one_line_naming_it(dataset, tmp_path, capsys):
     bad.write_text("\n".join(rows[:5] + [rows[5] + ",1.0"] + rows[6:]) + "\n")  # a ragged row
     code, _, err = run_cli(capsys, "index", root)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "take3_b.csv" in err and ":6" in err
+
+
+def test_a_subject_column_gives_every_take_of_a_subject_one_skeleton(dataset, tmp_path):
+    import shutil
+
+    root = tmp_path / "subjects"
+    shutil.copytree(dataset[0], root, ignore=shutil.ignore_patterns(".kinpred_cache"))
+    info = dataset[1]
+    # Every take's leader is the generator's subject "a", its follower subject "b".
+    rows = (root / "manifest.csv").read_text().splitlines()
+    (root / "manifest.csv").write_text("\n".join([rows[0] + ",leader_id,follower_id"]
+                                                 + [row + ",a,b" for row in rows[1:]]) + "\n")
+    text = (root / "dataset.toml").read_text()
+    for role in ROLES:
+        text = text.replace(f'column = "{role}_file"\n', f'column = "{role}_file"\nsubject = "{role}_id"\n')
+    (root / "dataset.toml").write_text(text)
+    assert main(["index", str(root)]) == 0
+    test, val = load_windows(root, "test", progress=False), load_windows(root, "val", progress=False)
+    order = [NAMES.index(name) for name in test.joint_names]
+    for agent, role in enumerate(ROLES):
+        offsets = test.agents[agent].offsets[0].double().numpy()
+        np.testing.assert_array_equal(offsets, val.agents[agent].offsets[0].double().numpy())
+        # The median over six takes' frames: nearer the generator's lengths than one take's 1.5 mm.
+        lengths = np.linalg.norm(info["offsets"][AGENT_OF[role]][order], axis=-1)[1:]
+        np.testing.assert_allclose(np.linalg.norm(offsets, axis=-1)[1:], lengths, atol=0.75e-3)
+    # Without the column each take's own frames give slightly different lengths.
+    per_take = load_windows(dataset[0], "test", progress=False).agents[0].offsets[0]
+    assert not np.array_equal(per_take.numpy(), load_windows(dataset[0], "val", progress=False).agents[0].offsets[0].numpy())

@@ -45,6 +45,7 @@ from kinpred.skeleton.skeleton import PLAUSIBLE_SIZE_M, rest_size_m
 from kinpred.toml_config import typed_dataclass
 
 DESCRIPTION_NAME = "dataset.toml"
+MANIFEST_NAME = "manifest.csv"
 DATASET_SPLITS = ("train", "val", "test")
 # One file's rest-pose size may differ from the dataset's median by this factor (children, adults), no more.
 MAX_SIZE_RATIO = 1.8
@@ -52,10 +53,14 @@ MAX_SIZE_RATIO = 1.8
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """One agent: its role name and the manifest column holding its BVH file (relative to the dataset)."""
+    """One agent: its role name, the manifest column holding its file (relative to the dataset) and, for
+    position files, optionally the manifest column naming its subject: the takes of one subject (in any
+    agent's column) share one skeleton, fitted over all their valid frames; without it each take's agent is
+    a subject of its own."""
 
     role: str
     column: str
+    subject: str | None = None
 
 
 @dataclass(frozen=True)
@@ -195,6 +200,9 @@ def _check_description(description: DatasetDescription, path: Path) -> DatasetDe
     for key, values in (("agents.role", description.roles), ("agents.column", [a.column for a in description.agents])):
         if len(set(values)) != len(values) or not all(values):
             raise KinpredError(f"{key}: names must be non-empty and distinct, got {list(values)}", path=path)
+    if description.skeleton is None and any(agent.subject for agent in description.agents):
+        raise KinpredError("agents.subject: only for position files (a [skeleton] table); a BVH file has its "
+                           "subject's offsets", path=path)
     try:
         unit_scale(description.unit)
     except KinpredError as error:
@@ -254,6 +262,7 @@ def write_description(path: str | Path, description: DatasetDescription) -> Path
         lines.append(f"pelvis = {_toml(description.pelvis)}")
     for agent in description.agents:
         lines += ["", "[[agents]]", f"role = {_toml(agent.role)}", f"column = {_toml(agent.column)}"]
+        lines += [] if agent.subject is None else [f"subject = {_toml(agent.subject)}"]
     lines += ["", "[splits]", f"column = {_toml(description.splits.column)}"]
     lines += [f"{name} = {_toml(list(getattr(description.splits, name)))}" for name in DATASET_SPLITS
               if description.splits.by_lists]
@@ -271,7 +280,8 @@ def read_dataset_manifest(path: str | Path, description: DatasetDescription) -> 
     """The takes of a described dataset's ``manifest.csv``; errors name the line (missing file, bad number,
     a take listed twice, a split value that is not train/val/test)."""
     path = Path(path)
-    required = ["take", *(agent.column for agent in description.agents), "frames", "fps"]
+    required = ["take", *(agent.column for agent in description.agents), "frames", "fps",
+                *(agent.subject for agent in description.agents if agent.subject)]
     if not description.splits.by_lists:
         required.append(description.splits.column)
     takes: list[DatasetTake] = []
@@ -303,6 +313,9 @@ def _dataset_row(row: dict, description: DatasetDescription, path: Path, line: i
         raise KinpredError(f"take {name} is listed twice (also line {seen[name]})", path, line)
     seen[name] = line
     files = tuple(row[agent.column].strip() for agent in description.agents)
+    empty = [agent.subject for agent in description.agents if agent.subject and not row[agent.subject].strip()]
+    if empty:
+        raise KinpredError(f"{empty[0]} is empty: name the subject", path, line)
     for agent, file in zip(description.agents, files):
         if not (path.parent / file).is_file():
             raise KinpredError(f"{agent.column} {file!r} does not exist under {path.parent}", path, line)
@@ -391,7 +404,7 @@ def data_files(root: Path, suffixes: tuple[str, ...] = (".bvh",)) -> list[Path]:
     """The files ending in ``suffixes`` under ``root`` (relative paths), not in hidden folders such as the
     cache, and not the manifest."""
     return sorted(path.relative_to(root) for path in root.rglob("*")
-                  if path.suffix.lower() in suffixes and path.is_file() and path != root / "manifest.csv"
+                  if path.suffix.lower() in suffixes and path.is_file() and path != root / MANIFEST_NAME
                   and not any(part.startswith(".") for part in path.relative_to(root).parts))
 
 

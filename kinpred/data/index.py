@@ -12,7 +12,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kinpred.data.dataset import (DESCRIPTION_NAME, DatasetDescription, DatasetTake, check_dataset_files,
+from kinpred.data.dataset import (DESCRIPTION_NAME, MANIFEST_NAME, DatasetDescription, DatasetTake, check_dataset_files,
                                   load_description, read_dataset_manifest)
 from kinpred.data.keypoint_dataset import check_position_files
 from kinpred.data.manifest import Take, read_manifest
@@ -21,7 +21,6 @@ from kinpred.errors import KinpredError
 from kinpred.skeleton.bvh import read_bvh_header
 from kinpred.skeleton.hhi import HHI_JOINT_NAMES, is_hhi_skeleton
 
-MANIFEST_NAME = "manifest.csv"
 # The two people's files of a take may differ by a few frames (about 40 ms at 120 Hz), where one
 # recording's export stopped a little earlier; that much is trimmed from the longer one, more is an error.
 MAX_TRIM_FRAMES = 5

@@ -1,9 +1,10 @@
 """Takes of position files (a dataset.toml with a ``[skeleton]`` table) as the arrays the windows are cut from.
 
 Per take and agent the file is read (kinpred.data.keypoints), its gaps marked and the short ones filled
-(kinpred.data.gaps), and a rigid skeleton fitted over the take's valid frames (kinpred.skeleton.fit: one set of
-median link lengths per agent and take, local rotations from the orientations where the files have them, else
-by the IK). Two agents: only the frames where both are valid are kept (the agents' segments intersected). Each
+(kinpred.data.gaps), and a rigid skeleton fitted (kinpred.skeleton.fit): one set of median link lengths per
+subject, over the valid frames of all its takes where the description names the agents' subjects
+(``[[agents]] subject``), else over this take's; local rotations from the orientations where the files have
+them, else by the IK. Two agents: only the frames where both are valid are kept (the agents' segments intersected). Each
 kept run of frames is resampled to the protocol rate on its own, so no window spans a gap.
 
 The arrays, per role (lower case): ``root_translation``, ``local_rotations``, ``positions`` (the FK of the
@@ -23,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from kinpred.data.dataset import DatasetDescription, DatasetTake, skeleton_table
+from kinpred.data.dataset import MANIFEST_NAME, DatasetDescription, DatasetTake, read_dataset_manifest, skeleton_table
 from kinpred.data.gaps import GapConfig, missing_mask
-from kinpred.data.keypoints import KeypointRecording, RecordingFit, fit_recording, read_keypoints
+from kinpred.data.keypoints import KeypointRecording, RecordingFit, fit_recording, read_keypoints, subject_offsets
 from kinpred.data.protocol import Protocol
 from kinpred.data.resample import resample_take
 from kinpred.errors import KinpredError
@@ -38,10 +39,30 @@ ROLE_FIELDS = ("root_translation", "local_rotations", "positions", "offsets", "r
 FIT_FORMAT = 1
 
 
-def cache_parameters(description: DatasetDescription) -> dict:
-    """What the cached arrays of a position take depend on beyond its files and the protocol."""
-    return {"positions": FIT_FORMAT, "unit": description.unit, "up": description.up,
-            "skeleton": skeleton_table(description.skeleton), "fit": asdict(description.fit)}
+def subject_takes(root: Path, take: DatasetTake, description: DatasetDescription) -> list[list[tuple[str, DatasetTake]]]:
+    """Per agent of ``take``, (file, take) of every take of its subject (any agent's column, in manifest
+    order: so every take of the subject gets the same skeleton), or just its own where the description names
+    no subject column for it."""
+    if not any(agent.subject for agent in description.agents):
+        return [[(file, take)] for file in take.files]
+    takes = read_dataset_manifest(root / MANIFEST_NAME, description)
+    peers = []
+    for agent, file in zip(description.agents, take.files):
+        subject = take.values[agent.subject] if agent.subject else None
+        peers.append([(file, take)] if subject is None else
+                     [(t.files[i], t) for t in takes for i, a in enumerate(description.agents)
+                      if a.subject and t.values[a.subject] == subject])
+    return peers
+
+
+def cache_parameters(root: Path, take: DatasetTake, description: DatasetDescription) -> tuple[tuple[Path, ...], dict]:
+    """The files a position take's arrays are made from (its own and its subjects' other takes') and what
+    else they depend on beyond the protocol."""
+    peers = subject_takes(root, take, description)
+    files = tuple(dict.fromkeys(root / file for agent in peers for file, _ in agent))
+    return files, {"positions": FIT_FORMAT, "unit": description.unit, "up": description.up,
+                   "skeleton": skeleton_table(description.skeleton), "fit": asdict(description.fit),
+                   "subject_frames": [[t.frames for _, t in agent] for agent in peers]}
 
 
 def fitted_skeleton(description: DatasetDescription, offsets: np.ndarray | None = None) -> Skeleton:
@@ -101,15 +122,18 @@ def read_position_take_arrays(root: Path, take: DatasetTake, protocol: Protocol,
     spec = description.fit
     gap_config = GapConfig(spec.max_gap_s, spec.min_confidence, spec.min_segment_s)
     fit_config = FitConfig(refine=spec.refine, tolerance_mm=spec.tolerance_mm, positions_only=spec.positions_only)
-    fits = [fit_recording(_read(root / file, take, description), gap_config, fit_config)
-            for file in take.files]
+    fits, subjects = [], subject_takes(root, take, description)
+    for file, peers in zip(take.files, subjects):
+        offsets = None if len(peers) == 1 else subject_offsets([_read(root / f, t, description) for f, t in peers],
+                                                                gap_config, spec.positions_only)
+        fits.append(fit_recording(_read(root / file, take, description), gap_config, fit_config, offsets=offsets))
     kept = common_segments([fit.gaps.segments for fit in fits])
     parents = description.skeleton.parents
     fk = ForwardKinematics(parents)
     arrays: dict[str, np.ndarray] = {}
     report = {"tolerance_mm": spec.tolerance_mm, "frames": take.frames,
               "kept_frames": sum(stop - start for start, stop in kept), "agents": {}}
-    for role, fit, file in zip(description.roles, fits, take.files):
+    for role, fit, file, peers in zip(description.roles, fits, take.files, subjects):
         offsets = fit.segments[0].motion.skeleton.offsets
         pieces, residuals = [], []
         for start, stop in kept:
@@ -133,6 +157,7 @@ def read_position_take_arrays(root: Path, take: DatasetTake, protocol: Protocol,
             arrays[f"{role.lower()}_{name}"] = value.astype(np.float32)
         report["agents"][role] = {**_residual(residuals, spec.tolerance_mm, fit.segments[0].method),
                                   "valid_frames": sum(b - a for a, b in fit.gaps.segments),
+                                  "skeleton_from_takes": len(peers),
                                   "gaps": {k: v for k, v in fit.gaps.as_dict().items() if k != "segments"}}
     lengths = [protocol.frames_at_fps(stop - start, take.fps) for start, stop in kept]
     ends = np.cumsum(lengths, dtype=np.int64)
@@ -145,7 +170,8 @@ def read_position_take_arrays(root: Path, take: DatasetTake, protocol: Protocol,
 
 def fit_report(arrays: dict[str, np.ndarray]) -> dict:
     """The ``fit_report`` of a position take's arrays: {"tolerance_mm", "frames", "kept_frames", "agents":
-    {role: {"method", "mean_mm", "p95_mm", "max_mm", "flagged", "valid_frames", "gaps": {counts}}}}."""
+    {role: {"method", "mean_mm", "p95_mm", "max_mm", "flagged", "valid_frames", "skeleton_from_takes" (the
+    subject's takes its link lengths come from), "gaps": {counts}}}}."""
     return json.loads(str(arrays["fit_report"]))
 
 

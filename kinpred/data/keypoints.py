@@ -477,16 +477,14 @@ class RecordingFit:
     positions: np.ndarray
 
 
-def fit_recording(recording: KeypointRecording, gap_config: GapConfig = GapConfig(),
-                  fit_config: FitConfig = FitConfig(), progress: bool = False) -> RecordingFit:
-    """Mark the missing samples, fill the short gaps, and fit each segment of valid frames
-    (kinpred.skeleton.fit), all with the rest offsets of every valid frame: from the orientations if the
-    recording has them (and ``fit_config.positions_only`` is off), else by IK."""
-    skeleton = recording.skeleton
-    orientations = None if fit_config.positions_only else recording.orientations
+def _filled(recording: KeypointRecording, gap_config: GapConfig,
+            positions_only: bool) -> tuple[GapReport, np.ndarray, np.ndarray | None, np.ndarray]:
+    """(gap report, positions (F, J, 3) with the short gaps filled, world rotations (F, J, 3, 3) or None,
+    valid (F,) bool: the frames of the report's segments, the only ones without NaN)."""
+    orientations = None if positions_only else recording.orientations
     missing = missing_mask(recording.positions, orientations, recording.confidence, gap_config.min_confidence)
     positions, orientations, report = fill_gaps(recording.positions, missing, recording.fps, gap_config,
-                                                orientations, skeleton.names, recording.path)
+                                                orientations, recording.skeleton.names, recording.path)
     if not report.segments:
         raise KinpredError(f"no frame is usable ({report.describe()})", recording.path)
     rotations = None if orientations is None else np.full(orientations.shape[:2] + (3, 3), np.nan)
@@ -495,12 +493,39 @@ def fit_recording(recording: KeypointRecording, gap_config: GapConfig = GapConfi
         valid[start:stop] = True
         if rotations is not None:
             rotations[start:stop] = quat_to_rotmat(torch.from_numpy(orientations[start:stop])).numpy()
-    # One skeleton for the whole take: the rest offsets of all its valid frames.
+    return report, positions, rotations, valid
+
+
+def subject_offsets(recordings: list[KeypointRecording], gap_config: GapConfig = GapConfig(),
+                    positions_only: bool = False) -> np.ndarray:
+    """(J, 3) one subject's rest offsets (kinpred.skeleton.fit.rest_offsets) from every valid frame of its
+    ``recordings`` (one skeleton; all with orientations or all without)."""
+    return _rest_offsets(recordings[0], [_filled(recording, gap_config, positions_only) for recording in recordings])
+
+
+def _rest_offsets(recording: KeypointRecording, filled: list[tuple]) -> np.ndarray:
+    """The rest offsets of the valid frames of :func:`_filled` results; errors name ``recording``'s file."""
+    if len({rotations is None for _, _, rotations, _ in filled}) > 1:
+        raise KinpredError("one subject's files must all have orientations or none", recording.path)
+    positions = np.concatenate([p[valid] for _, p, _, valid in filled])
+    rotations = None if filled[0][2] is None else np.concatenate([r[valid] for _, _, r, valid in filled])
     try:
-        offsets = rest_offsets(skeleton.parents, positions[valid], None if rotations is None else rotations[valid],
-                               skeleton.heading)
+        return rest_offsets(recording.skeleton.parents, positions, rotations, recording.skeleton.heading)
     except KinpredError as error:
         raise KinpredError(error.message, recording.path) from None
+
+
+def fit_recording(recording: KeypointRecording, gap_config: GapConfig = GapConfig(),
+                  fit_config: FitConfig = FitConfig(), progress: bool = False,
+                  offsets: np.ndarray | None = None) -> RecordingFit:
+    """Mark the missing samples, fill the short gaps, and fit each segment of valid frames
+    (kinpred.skeleton.fit), all with one skeleton: ``offsets`` (J, 3), the subject's (:func:`subject_offsets`),
+    by default the rest offsets of every valid frame of this recording; rotations from the orientations if
+    the recording has them (and ``fit_config.positions_only`` is off), else by IK."""
+    skeleton = recording.skeleton
+    filled = _filled(recording, gap_config, fit_config.positions_only)
+    report, positions, rotations, _ = filled
+    offsets = _rest_offsets(recording, [filled]) if offsets is None else offsets
     fits = []
     for start, stop in report.segments:
         part = slice(start, stop)

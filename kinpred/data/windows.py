@@ -104,13 +104,12 @@ def read_take_arrays(root: Path, take, protocol: Protocol,
 def _cached_take_arrays(root: Path, take, protocol: Protocol, cache: TakeCache,
                         description: DatasetDescription = HHI_ASSIST) -> dict[str, np.ndarray]:
     if description.skeleton is not None:
-        described, read = cache_parameters(description), read_position_take_arrays
+        (files, described), read = cache_parameters(root, take, description), read_position_take_arrays
     else:
         described = {} if description.builtin else {"unit": description.unit, "up": description.up,
                                                      "pelvis": description.pelvis}
-        read = read_take_arrays
-    key = cache.key(tuple(root / name for name in take.files), frames=take.frames,
-                    source_fps=take.fps, fps=protocol.fps, **described)
+        files, read = tuple(root / name for name in take.files), read_take_arrays
+    key = cache.key(files, frames=take.frames, source_fps=take.fps, fps=protocol.fps, **described)
     arrays = cache.load(key)
     if arrays is None:
         arrays = read(root, take, protocol, description)
