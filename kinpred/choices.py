@@ -25,3 +25,5 @@ DEFAULT_PAIR_PATTERN = r"(?P<take>.+)_(?P<agent>[^_]+)\.bvh"
 POSITION_PAIR_PATTERN = r"(?P<take>.+)_(?P<agent>[^_]+)\.(csv|npz)"
 # How strongly each synthetic agent responds to its partner (kinpred.data.synth; 0: not beyond its own past).
 DEFAULT_COUPLING = 1.0
+# A skeleton fit to recorded positions whose residual p95 exceeds this (mm) is flagged (kinpred.skeleton.fit).
+POSITION_FIT_TOLERANCE_MM = 10.0

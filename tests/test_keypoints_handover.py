@@ -142,5 +142,5 @@ def test_fits_above_the_tolerance_are_flagged(handover, capsys):
     csv = handover / "csv" / "giver.csv"
     assert main(["inspect", str(csv), "--skeleton", str(SKELETON), "--tolerance-mm", "5"]) == 0
     assert "(above the 5 mm tolerance)" in capsys.readouterr().out
-    assert main(["inspect", str(csv), "--skeleton", str(SKELETON), "--json"]) == 0
+    assert main(["inspect", str(csv), "--skeleton", str(SKELETON), "--tolerance-mm", "20", "--json"]) == 0
     assert not json.loads(capsys.readouterr().out)["fits"][0]["flagged"]

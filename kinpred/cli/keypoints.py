@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from kinpred.choices import POSITION_FIT_TOLERANCE_MM
 from kinpred.errors import KinpredError
 
 POSITION_FILE_SUFFIXES = (".csv", ".npz")
@@ -74,8 +75,8 @@ def _add_fit_options(parser) -> None:
                         help="with orientations: also refine the rotations by IK toward the positions")
     parser.add_argument("--positions-only", action="store_true",
                         help="ignore the files' orientations: fit by IK, as for markerless keypoints")
-    parser.add_argument("--tolerance-mm", type=float, default=20.0,
-                        help="flag a fit whose residual p95 exceeds this, mm (default 20)")
+    parser.add_argument("--tolerance-mm", type=float, default=POSITION_FIT_TOLERANCE_MM,
+                        help=f"flag a fit whose residual p95 exceeds this, mm (default {POSITION_FIT_TOLERANCE_MM:g})")
 
 
 def _configs(args):

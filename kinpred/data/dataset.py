@@ -36,7 +36,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from kinpred.choices import DEFAULT_PAIR_PATTERN, POSITION_PAIR_PATTERN
+from kinpred.choices import DEFAULT_PAIR_PATTERN, POSITION_FIT_TOLERANCE_MM, POSITION_PAIR_PATTERN
+from kinpred.data.gaps import GapConfig
 from kinpred.data.keypoints import KeypointSkeleton, read_keypoints, skeleton_from_table
 from kinpred.data.manifest import parse_frames_and_fps, write_csv_atomically
 from kinpred.errors import KinpredError
@@ -88,10 +89,10 @@ class PositionFitSpec:
     refine the rotations by IK toward the positions (kinpred.data.gaps, kinpred.skeleton.fit).
     """
 
-    tolerance_mm: float = 10.0
-    max_gap_s: float = 0.25
-    min_confidence: float = 0.5
-    min_segment_s: float = 0.0
+    tolerance_mm: float = POSITION_FIT_TOLERANCE_MM
+    max_gap_s: float = GapConfig.max_gap_s
+    min_confidence: float = GapConfig.min_confidence
+    min_segment_s: float = GapConfig.min_segment_s
     positions_only: bool = False
     refine: bool = False
 

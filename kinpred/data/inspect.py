@@ -123,6 +123,8 @@ def _format_fits(info: dict) -> list[str]:
             residual = ("no kept frames" if agent["mean_mm"] is None else
                         f"{agent['method']} mean {agent['mean_mm']:.2f} p95 {agent['p95_mm']:.2f} "
                         f"max {agent['max_mm']:.2f}{'  FLAGGED' if agent['flagged'] else ''}")
+            pooled = agent.get("skeleton_from_takes", 1)
+            residual += f" (skeleton from {pooled} takes)" if pooled > 1 else ""
             lines.append(f"  {name} {role}: {residual}; {gaps['missing_samples']} missing samples, "
                          f"{gaps['filled_gaps']} gaps filled, {gaps['long_gaps']} too long, "
                          f"{agent['valid_frames']}/{report['frames']} frames valid, {report['kept_frames']} kept "

@@ -32,6 +32,7 @@ import roma
 import torch
 from tqdm import tqdm
 
+from kinpred.choices import POSITION_FIT_TOLERANCE_MM
 from kinpred.errors import KinpredError
 from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.ik import IKConfig, fit_urdf_angles
@@ -54,7 +55,7 @@ class FitConfig:
 
     ik: IKConfig = field(default_factory=lambda: IKConfig(iterations=30, prior_weight=1e-3))
     refine: bool = False
-    tolerance_mm: float = 20.0
+    tolerance_mm: float = POSITION_FIT_TOLERANCE_MM
     positions_only: bool = False
 
 
