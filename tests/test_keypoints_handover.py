@@ -144,3 +144,69 @@ def test_fits_above_the_tolerance_are_flagged(handover, capsys):
     assert "(above the 5 mm tolerance)" in capsys.readouterr().out
     assert main(["inspect", str(csv), "--skeleton", str(SKELETON), "--tolerance-mm", "20", "--json"]) == 0
     assert not json.loads(capsys.readouterr().out)["fits"][0]["flagged"]
+
+
+@pytest.fixture(scope="module")
+def handover_dataset(tmp_path_factory):
+    """The README's worked example: the recording cut into three takes (frames 0-319, 320-559, 560-800),
+    indexed as a two-agent dataset, one subject per role."""
+    root = tmp_path_factory.mktemp("handover_dataset")
+    assert main(["keypoints", "convert-segments", str(KTH_HANDOVER), "--skeleton", str(SKELETON), "--pattern",
+                 "{agent}_{joint}_pose_saved.csv", "--quaternion", "q0,q1,q2,q3", "--out", str(root / "csv")]) == 0
+    data = root / "data"
+    data.mkdir()
+    for agent in AGENTS:
+        header, *rows = (root / "csv" / f"{agent}.csv").read_text().splitlines()
+        for name, (start, stop) in {"first": (0, 320), "second": (320, 560), "third": (560, 801)}.items():
+            (data / f"{name}_{agent}.csv").write_text("\n".join([header, *rows[start:stop]]) + "\n")
+    assert main(["index", str(data), "--agents", "2", "--skeleton", str(SKELETON), "--split-by", "take"]) == 0
+    rows = (data / "manifest.csv").read_text().splitlines()
+    (data / "manifest.csv").write_text("\n".join([rows[0] + ",giver_id,taker_id"] + [r + ",giver,taker" for r in rows[1:]]) + "\n")
+    text = (data / "dataset.toml").read_text()
+    for agent in AGENTS:
+        text = text.replace(f'column = "{agent}_file"\n', f'column = "{agent}_file"\nsubject = "{agent}_id"\n')
+    (data / "dataset.toml").write_text(text)
+    return data
+
+
+def test_the_handover_as_a_dataset_keeps_the_recording_and_its_link_lengths(handover_dataset):
+    from kinpred.data import load_windows
+
+    windows = load_windows(handover_dataset, "train", progress=False)
+    assert windows.roles == AGENTS and [take.take for take in windows.takes] == ["first"]
+    order = [SEGMENTS.index(name) for name in windows.joint_names]
+    for agent, role in zip(windows.agents, AGENTS):
+        raw = _raw(role)
+        recorded = np.stack([raw[s][:, :3] for s in SEGMENTS], axis=1)[:, order]  # (801, J, 3), Z up
+        y_up = np.stack([recorded[..., 0], recorded[..., 2], -recorded[..., 1]], axis=-1)
+        # 120 -> 24 fps keeps every 5th frame of the take (frames 0-319).
+        np.testing.assert_allclose(agent.recorded.double().numpy(), y_up[0:320:5], atol=1e-6)
+        # One subject over the three takes: the median link length over all 801 frames.
+        parents = windows.skeleton_parents
+        medians = [np.median(np.linalg.norm(recorded[:, j] - recorded[:, parents[j]], axis=-1))
+                   for j in range(1, len(parents))]
+        np.testing.assert_allclose(np.linalg.norm(agent.offsets[0].double().numpy(), axis=-1)[1:], medians,
+                                   atol=1e-6)
+
+
+def test_the_handover_dataset_trains_evaluates_and_exports_a_urdf_per_person(handover_dataset, tmp_path, capsys):
+    import dataclasses
+
+    from kinpred.training.config import load_config, save_config
+
+    config = load_config(SKELETON.parents[1] / "cpu" / "idd_rot6d_fk.toml")
+    config = save_config(dataclasses.replace(config, train=dataclasses.replace(config.train, epochs=1)),
+                         tmp_path / "config.toml")
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--data", str(handover_dataset), "--out", str(run),
+                 "--no-progress", "--threads", "1"]) == 0
+    assert main(["evaluate", "--run", str(run), "--data", str(handover_dataset), "--out", str(tmp_path / "e.json")]) == 0
+    row = json.loads((tmp_path / "e.json").read_text())
+    for role in AGENTS:
+        assert 0.0 < row["fit_residual_mm"][role]["avg"] < 10.0 and row["link_length_mm"][role]["mean_abs"] < 0.01
+    capsys.readouterr()
+    assert main(["export", "--run", str(run), "--data", str(handover_dataset), "--take", "third",
+                 "--out", str(tmp_path / "x")]) == 0
+    for role in AGENTS:
+        (urdf,) = (tmp_path / "x").glob(f"*_{role}_*.urdf")
+        assert pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer()).nq == 7 + 3 * 12
