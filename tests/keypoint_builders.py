@@ -96,7 +96,7 @@ def write_two_person_dataset(root, takes: int = 6, seconds: float = 8.0, noise_m
 
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    frames = int(round(seconds * FPS))
+    frames = round(seconds * FPS)
     rng = np.random.default_rng(seed + 100)
     offsets = {"a": true_offsets(seed), "b": true_offsets(seed + 1)}
     b_gap = (frames // 2, frames // 2 + 12)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from keypoint_builders import FPS, NAMES, write_two_person_dataset, z_up_to_y_up
+from keypoint_builders import NAMES, write_two_person_dataset, z_up_to_y_up
 
 from kinpred.cli import main
 from kinpred.data import load_windows
@@ -107,7 +107,7 @@ def test_windows_hold_the_recorded_positions_and_a_fit_with_the_true_link_length
 
 def _pelvis_aligned_mm(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(..., F) mean over non-pelvis joints of the distance after moving both pelvises to the origin, mm."""
-    aligned = lambda p: p - p[..., :1, :]  # noqa: E731
+    aligned = lambda p: p - p[..., :1, :]
     return np.linalg.norm(aligned(predicted) - aligned(target), axis=-1)[..., 1:].mean(axis=-1) * 1000
 
 
@@ -191,5 +191,5 @@ def test_a_subject_column_gives_every_take_of_a_subject_one_skeleton(dataset, tm
         lengths = np.linalg.norm(info["offsets"][AGENT_OF[role]][order], axis=-1)[1:]
         np.testing.assert_allclose(np.linalg.norm(offsets, axis=-1)[1:], lengths, atol=0.75e-3)
     # Without the column each take's own frames give slightly different lengths.
-    per_take = load_windows(dataset[0], "test", progress=False).agents[0].offsets[0]
-    assert not np.array_equal(per_take.numpy(), load_windows(dataset[0], "val", progress=False).agents[0].offsets[0].numpy())
+    test, val = (load_windows(dataset[0], split, progress=False).agents[0].offsets[0] for split in ("test", "val"))
+    assert not np.array_equal(test.numpy(), val.numpy())

@@ -161,7 +161,8 @@ def handover_dataset(tmp_path_factory):
             (data / f"{name}_{agent}.csv").write_text("\n".join([header, *rows[start:stop]]) + "\n")
     assert main(["index", str(data), "--agents", "2", "--skeleton", str(SKELETON), "--split-by", "take"]) == 0
     rows = (data / "manifest.csv").read_text().splitlines()
-    (data / "manifest.csv").write_text("\n".join([rows[0] + ",giver_id,taker_id"] + [r + ",giver,taker" for r in rows[1:]]) + "\n")
+    rows = [rows[0] + ",giver_id,taker_id"] + [row + ",giver,taker" for row in rows[1:]]
+    (data / "manifest.csv").write_text("\n".join(rows) + "\n")
     text = (data / "dataset.toml").read_text()
     for agent in AGENTS:
         text = text.replace(f'column = "{agent}_file"\n', f'column = "{agent}_file"\nsubject = "{agent}_id"\n')
@@ -200,7 +201,8 @@ def test_the_handover_dataset_trains_evaluates_and_exports_a_urdf_per_person(han
     run = tmp_path / "run"
     assert main(["train", "--config", str(config), "--data", str(handover_dataset), "--out", str(run),
                  "--no-progress", "--threads", "1"]) == 0
-    assert main(["evaluate", "--run", str(run), "--data", str(handover_dataset), "--out", str(tmp_path / "e.json")]) == 0
+    assert main(["evaluate", "--run", str(run), "--data", str(handover_dataset),
+                 "--out", str(tmp_path / "e.json")]) == 0
     row = json.loads((tmp_path / "e.json").read_text())
     for role in AGENTS:
         assert 0.0 < row["fit_residual_mm"][role]["avg"] < 10.0 and row["link_length_mm"][role]["mean_abs"] < 0.01

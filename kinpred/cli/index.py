@@ -90,7 +90,8 @@ def _draft(args) -> int:
     splits = description.splits
     kind = "" if skeleton is None else f" ({skeleton.num_joints}-joint position files)"
     print(f"indexed {len(takes)} takes{kind} of {args.agents} agent(s) ({', '.join(description.roles)}), unit "
-          f"{description.unit}, {description.up} up; split by {splits.column}: {len(splits.train)} train, {len(splits.val)} val, "
+          f"{description.unit}, {description.up} up; split by {splits.column}: {len(splits.train)} train, "
+          f"{len(splits.val)} val, "
           f"{len(splits.test)} test -> {description_path}, {manifest}")
     return 0
 

@@ -39,7 +39,8 @@ ROLE_FIELDS = ("root_translation", "local_rotations", "positions", "offsets", "r
 FIT_FORMAT = 1
 
 
-def subject_takes(root: Path, take: DatasetTake, description: DatasetDescription) -> list[list[tuple[str, DatasetTake]]]:
+def subject_takes(root: Path, take: DatasetTake,
+                  description: DatasetDescription) -> list[list[tuple[str, DatasetTake]]]:
     """Per agent of ``take``, (file, take) of every take of its subject (any agent's column, in manifest
     order: so every take of the subject gets the same skeleton), or just its own where the description names
     no subject column for it."""
@@ -139,8 +140,8 @@ def read_position_take_arrays(root: Path, take: DatasetTake, protocol: Protocol,
         for start, stop in kept:
             rotations, translation, recorded, residual = _agent_part(fit, start, stop)
             # One call resamples both: the recorded positions ride along as extra translation columns.
-            rotations, moving = resample_take(rotations, np.concatenate([translation, recorded.reshape(len(recorded), -1)],
-                                                                        axis=1), take.fps, protocol.fps)
+            moving = np.concatenate([translation, recorded.reshape(len(recorded), -1)], axis=1)
+            rotations, moving = resample_take(rotations, moving, take.fps, protocol.fps)
             pieces.append((rotations, moving[:, :3], moving[:, 3:].reshape(len(moving), -1, 3)))
             residuals.append(residual)
         joints = len(parents)

@@ -309,5 +309,5 @@ def format_row(row: dict) -> str:
             if key in row:
                 lines.append(f"  {agent} {label} mm " + " ".join(f"{row[key][agent][k]:7.1f}" for k in _HORIZON_KEYS))
     if "fit_residual_mm" in row:
-        lines.append("  (MPJPE against the recorded positions; the fit residual, the fitted motion's own, is beside it)")
+        lines.append("  (MPJPE against the recorded positions; the fit residual, the fitted motion's own, beside)")
     return "\n".join(lines)
