@@ -1,5 +1,6 @@
-"""Datasets: HHI-Assist (manifest, index, splits) or any BVH recordings described by a dataset.toml
-(kinpred.data.dataset); the windowing protocol, windows, and the synthetic generator."""
+"""Datasets: HHI-Assist (manifest, index, splits) or any BVH or joint-position recordings described by a
+dataset.toml (kinpred.data.dataset, kinpred.data.keypoint_dataset); the windowing protocol, windows, and the
+synthetic generator."""
 
 from kinpred.data.index import MANIFEST_NAME, MAX_TRIM_FRAMES, IndexResult, index_dataset
 from kinpred.data.inspect import format_dataset_report, inspect_dataset

@@ -22,7 +22,8 @@
 The manifest then has the columns ``take``, the agents' file columns, ``frames``, ``fps`` and any others
 (such as a ``group`` or ``subject`` column). HHI-Assist is the built-in description :data:`HHI_ASSIST`
 (its own manifest, roles CG/CR, tasks, maneuvers and official splits) and needs no file.
-``draft_dataset`` (``kinpred index DIR --agents N``) writes both files for a folder of BVH files.
+``draft_dataset`` (``kinpred index DIR --agents N [--skeleton S.toml]``) writes both files for a folder of BVH
+files (or of position files; kinpred.data.keypoint_dataset turns their takes into window arrays).
 """
 
 from __future__ import annotations
