@@ -209,6 +209,6 @@ def test_the_handover_dataset_trains_evaluates_and_exports_a_urdf_per_person(han
     capsys.readouterr()
     assert main(["export", "--run", str(run), "--data", str(handover_dataset), "--take", "third",
                  "--out", str(tmp_path / "x")]) == 0
-    for role in AGENTS:
-        (urdf,) = (tmp_path / "x").glob(f"*_{role}_*.urdf")
+    for role in AGENTS:  # named <take>_<role>_<subject>, the subject from the manifest's column
+        urdf = tmp_path / "x" / f"third_{role}_{role}.urdf"
         assert pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer()).nq == 7 + 3 * 12

@@ -131,21 +131,25 @@ HHI_ASSIST = DatasetDescription("HHI-Assist", (AgentSpec("CG", "cg_file"), Agent
 
 @dataclass(frozen=True)
 class DatasetTake:
-    """One take of a described dataset: its files (one per agent, relative paths) and manifest values."""
+    """One take of a described dataset: its files (one per agent, relative paths), manifest values and, per
+    agent, the manifest column naming its subject (None where there is none)."""
 
     take: str
     files: tuple[str, ...]
     frames: int
     fps: float
     values: dict[str, str] = field(default_factory=dict, compare=False)
+    subject_columns: tuple[str | None, ...] = field(default=(), compare=False)
 
     @property
     def name(self) -> str:
         return self.take
 
     def subjects(self, roles: tuple[str, ...]) -> tuple[str, ...]:
-        """A name per agent for exported files: ``<take>-<role>``."""
-        return tuple(f"{self.take}-{role.lower()}" for role in roles)
+        """A name per agent for exported files: its subject column's value, else ``<take>-<role>``."""
+        columns = self.subject_columns or (None,) * len(roles)
+        return tuple(self.values[column] if column else f"{self.take}-{role.lower()}"
+                     for role, column in zip(roles, columns))
 
 
 def dataset_state(description: DatasetDescription) -> dict:
@@ -325,7 +329,8 @@ def _dataset_row(row: dict, description: DatasetDescription, path: Path, line: i
     if not description.splits.by_lists and row[description.splits.column].strip() not in DATASET_SPLITS:
         raise KinpredError(f"{description.splits.column} must be one of {', '.join(DATASET_SPLITS)}, got "
                            f"{row[description.splits.column]!r}", path, line)
-    return DatasetTake(name, files, frames, fps, {k: v.strip() for k, v in row.items()})
+    return DatasetTake(name, files, frames, fps, {k: v.strip() for k, v in row.items()},
+                       tuple(agent.subject for agent in description.agents))
 
 
 def write_dataset_manifest(path: str | Path, takes: list[DatasetTake], columns: list[str]) -> None:
