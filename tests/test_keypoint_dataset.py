@@ -193,3 +193,11 @@ def test_a_subject_column_gives_every_take_of_a_subject_one_skeleton(dataset, tm
     # Without the column each take's own frames give slightly different lengths.
     test, val = (load_windows(dataset[0], split, progress=False).agents[0].offsets[0] for split in ("test", "val"))
     assert not np.array_equal(test.numpy(), val.numpy())
+
+
+def test_the_kept_frames_are_where_every_agent_is_valid():
+    from kinpred.data.keypoint_dataset import common_segments
+
+    assert common_segments([[(0, 10), (20, 30)], [(5, 25)]]) == [(5, 10), (20, 25)]
+    assert common_segments([[(0, 10)], [(10, 20)]]) == []  # touching, not overlapping
+    assert common_segments([[(0, 100)], [(0, 40), (60, 100)], [(30, 70)]]) == [(30, 40), (60, 70)]

@@ -75,7 +75,8 @@ def inspect_described(root: Path, protocol: Protocol = Protocol()) -> dict:
         runs = [_run_lengths(take, protocol, fits) for take in chosen]
         splits[split] = {"takes": len(chosen),
                          "windows": sum(len(protocol.window_starts(n)) for lengths in runs for n in lengths),
-                         "takes_shorter_than_a_window": sum(max(lengths) < protocol.window for lengths in runs)}
+                         "takes_shorter_than_a_window": sum(max(lengths, default=0) < protocol.window
+                                                            for lengths in runs)}
     extra = {} if fits is None else {"fit_tolerance_mm": description.fit.tolerance_mm, "fits": fits,
                                      "flagged_takes": sorted(name for name, report in fits.items()
                                                              if any(a["flagged"] for a in report["agents"].values()))}
