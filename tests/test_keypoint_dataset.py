@@ -201,3 +201,22 @@ def test_the_kept_frames_are_where_every_agent_is_valid():
     assert common_segments([[(0, 10), (20, 30)], [(5, 25)]]) == [(5, 10), (20, 25)]
     assert common_segments([[(0, 10)], [(10, 20)]]) == []  # touching, not overlapping
     assert common_segments([[(0, 100)], [(0, 40), (60, 100)], [(30, 70)]]) == [(30, 40), (60, 70)]
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda t: t.replace("[fit]\n", "[fit]\nwobble = 1\n"), "fit.wobble"),
+    (lambda t: t.replace("tolerance_mm = 10.0", "tolerance_mm = -1"), "fit.tolerance_mm"),
+    (lambda t: t.replace('[skeleton]\n', '[skeleton]\nunit = "cm"\n'), "skeleton.unit"),
+    (lambda t: t.replace('"rtoe" = "rankle"', '"rtoe" = "rtoe"'), "skeleton.parents.rtoe"),
+    (lambda t: t.replace('unit = "mm"', "unit = 0.001"), "unit"),
+])
+def test_a_bad_keypoint_description_is_one_line_naming_the_key(dataset, tmp_path, capsys, change, key):
+    import shutil
+
+    root = tmp_path / "bad"
+    shutil.copytree(dataset[0], root, ignore=shutil.ignore_patterns(".kinpred_cache", "*.csv"))
+    shutil.copy(dataset[0] / "manifest.csv", root)
+    description = root / "dataset.toml"
+    description.write_text(change(description.read_text()))
+    code, _, err = run_cli(capsys, "inspect", root)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "dataset.toml" in err and key in err
