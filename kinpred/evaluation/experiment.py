@@ -197,8 +197,10 @@ def _is_finished(run_dir: Path, config) -> bool:
     return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
 
 
-def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool):
-    """The entry's :class:`kinpred.training.Run`: a baseline, a finished run reused, or one trained now.
+def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool,
+               windows=None):
+    """The entry's :class:`kinpred.training.Run`: a baseline (on the tree and roles of ``windows``, the
+    entry's evaluation WindowSet), a finished run reused, or one trained now.
 
     An unfinished run of the same config is resumed; a run directory holding a different config is an
     error (kinpred never overwrites a run).
@@ -208,7 +210,7 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
 
     protocol = evaluation_protocol(plan)
     if entry.baseline is not None:
-        return baseline_run(entry.baseline, protocol, device=resolve_device(device))
+        return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device), windows.roles)
     config = entry_config(entry, plan)
     data = config.data
     if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
@@ -230,14 +232,27 @@ def evaluation_indices(count: int, limit: int | None, seed: int) -> torch.Tensor
     return torch.randperm(count, generator=generator)[:limit].sort().values
 
 
+def data_source(data_dir: str | Path):
+    """The :class:`kinpred.evaluation.report.DataSource` of the dataset at ``data_dir``: its description's name,
+    whether it has HHI-Assist's layout, and whether ``kinpred synth`` generated it."""
+    from kinpred.data.synth.dataset import read_settings
+    from kinpred.data.windows import dataset_description
+    from kinpred.evaluation.report import DataSource
+
+    description = dataset_description(Path(data_dir))
+    return DataSource(description.name, description.builtin, read_settings(data_dir) is not None)
+
+
 @dataclass
 class PlanResults:
     """rows: the :func:`kinpred.evaluation.evaluate` rows plus ``name``, ``paper``, ``compare``,
-    ``baseline``, ``config``; runs: the Run of each entry by name; windows: the WindowSet of each split."""
+    ``baseline``, ``config``; runs: the Run of each entry by name; windows: the WindowSet of each split;
+    source: what the data are (:func:`data_source`)."""
 
     rows: list[dict]
     runs: dict[str, object]
     windows: dict[str, object]
+    source: object = None
 
 
 def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
@@ -254,13 +269,17 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
     windows: dict[str, object] = {}
     rows = []
     for entry in plan.entries:
-        if entry.run_key not in by_key:
-            by_key[entry.run_key] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress)
-        runs[entry.name] = run = by_key[entry.run_key]
         if entry.split not in windows:
             windows[entry.split] = load_windows(data_dir, EVALUATION_SPLITS[entry.split], protocol,
                                                 progress=progress)
         split_windows = windows[entry.split]
+        if entry.run_key not in by_key:
+            by_key[entry.run_key] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress,
+                                               split_windows)
+        runs[entry.name] = run = by_key[entry.run_key]
+        if tuple(run.roles) != tuple(split_windows.roles):
+            raise KinpredError(f"entry {entry.name}: run {run.name} predicts the agents {', '.join(run.roles)}; "
+                               f"the dataset has {', '.join(split_windows.roles)}", path=data_dir)
         indices = evaluation_indices(len(split_windows), plan.max_eval_windows, plan.seed)
         row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
                        delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
@@ -270,7 +289,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
                      "baseline": entry.baseline is not None, "training": budget,
                      "config": None if entry.config is None else str(entry.config), **row})
         write_results(out_dir / RESULTS_NAME, rows)
-    return PlanResults(rows, runs, windows)
+    return PlanResults(rows, runs, windows, data_source(data_dir))
 
 
 def write_results(path: Path, rows: list[dict]) -> Path:
@@ -298,10 +317,10 @@ def animated_window_index(windows, indices: torch.Tensor, seed: int, candidates:
     from kinpred.evaluation.metrics import pose_errors_mm
 
     chosen = indices[evaluation_indices(len(indices), candidates, seed)]
-    cg, cr = windows.get(chosen)
     observed = windows.protocol.observed
     motion = sum(pose_errors_mm(state.positions[:, observed:], state.positions[:, observed - 1:observed]
-                                .expand_as(state.positions[:, observed:])).mean(dim=1) for state in (cg, cr))
+                                .expand_as(state.positions[:, observed:])).mean(dim=1)
+                 for state in windows.get(chosen))
     return int(chosen[int(motion.argmax())])
 
 
@@ -309,7 +328,8 @@ def animated_window_index(windows, indices: torch.Tensor, seed: int, candidates:
 class ExampleWindow:
     """One test window predicted by one entry, for the GIF and the demo's export.
 
-    truth: (cg, cr) with (1, T, ...) frames; predicted: (cg, cr) futures with (1, F, ...) frames.
+    truth: one state per agent (the windows' roles) with (1, T, ...) frames; predicted: their futures with
+    (1, F, ...) frames.
     """
 
     entry: PlanEntry
@@ -342,22 +362,24 @@ def predict_example_window(results: PlanResults, plan: Plan) -> ExampleWindow | 
     windows = results.windows[entry.split]
     index = animated_window_index(windows, evaluation_indices(len(windows), plan.max_eval_windows, plan.seed),
                                   plan.seed)
-    cg, cr = windows.get(torch.tensor([index]))
+    truth = windows.get(torch.tensor([index]))
     with torch.random.fork_rng(), torch.no_grad():
         torch.manual_seed(plan.seed)
         aggregate = "mean" if entry.aggregate == "best" else entry.aggregate
-        predicted, _ = predict_future(results.runs[name], (cg, cr), entry.samples, aggregate, entry.steps,
+        predicted, _ = predict_future(results.runs[name], truth, entry.samples, aggregate, entry.steps,
                                       entry.delayed)
-    return ExampleWindow(entry, results.runs[name], windows, index, (cg, cr),
+    return ExampleWindow(entry, results.runs[name], windows, index, truth,
                          tuple(state.to("cpu") for state in predicted))
 
 
 def write_figures(results: PlanResults, plots_dir: str | Path, example: ExampleWindow | None = None) -> dict[str, Path]:
     """The report's pictures into ``plots_dir``: MPJPE against horizon (test split), the link-length
-    traces (the paper's Fig. 4) and, given an example window, its GIF. Returns caption -> file."""
+    traces (the paper's Fig. 4) and, given an example window, its GIF, each labeled with the data
+    (``results.source``). Returns caption -> file."""
     from kinpred.evaluation.plots import animate_window, plot_link_length_traces, plot_mpjpe_vs_horizon
-    from kinpred.evaluation.report import is_main_row
+    from kinpred.evaluation.report import DataSource, is_main_row
 
+    source = results.source or DataSource()
     plots_dir = Path(plots_dir)
     plots_dir.mkdir(parents=True, exist_ok=True)
     test_rows = [row for row in results.rows if row["split"] == "test"]
@@ -365,20 +387,20 @@ def write_figures(results: PlanResults, plots_dir: str | Path, example: ExampleW
     images = {}
     if test_rows:
         images["MPJPE against horizon, test split"] = plot_mpjpe_vs_horizon(
-            test_rows, plots_dir / "mpjpe_vs_horizon.png")
+            test_rows, plots_dir / "mpjpe_vs_horizon.png", source.note)
     if main_rows:
         images["Link-length variation over observed and predicted frames (cf. the paper's Fig. 4)"] = \
-            plot_link_length_traces(main_rows, plots_dir / "link_length_traces.png")
+            plot_link_length_traces(main_rows, plots_dir / "link_length_traces.png", source.note)
     if example is not None:
         protocol = example.windows.protocol
-        truth = {agent: state.positions[0].numpy() for agent, state in zip(("CG", "CR"), example.truth)}
-        prediction = {agent: state.positions[0].numpy() for agent, state in zip(("CG", "CR"), example.predicted)}
-        take = example.take
-        caption = (f"{example.entry.name} on one test window ({take.pair} {take.maneuver} {take.take}, "
+        roles = example.windows.roles
+        truth = {agent: state.positions[0].numpy() for agent, state in zip(roles, example.truth)}
+        prediction = {agent: state.positions[0].numpy() for agent, state in zip(roles, example.predicted)}
+        caption = (f"{example.entry.name} on one test window (take {example.take.name}, "
                    f"frame {example.start} at {protocol.fps:g} fps)")
         images[caption] = animate_window(truth, prediction, protocol.observed, example.windows.skeleton_parents,
                                          protocol.fps, plots_dir / "window.gif",
-                                         title=f"{example.entry.name} (synthetic data)")
+                                         title=f"{example.entry.name} ({source.data})")
     return images
 
 
@@ -398,5 +420,5 @@ def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device
              + (f" (a random {plan.max_eval_windows} of each evaluated)" if plan.max_eval_windows else ""),
              f"Training and evaluation took {time.perf_counter() - started:.0f} s (runs reused where finished)."]
     return write_report(out_dir / "report.md", results.rows, f"kinpred experiment: {plan.name}",
-                        description=plan.description, facts=facts,
+                        description=plan.description, facts=facts, source=results.source,
                         images={caption: str(path.relative_to(out_dir)) for caption, path in images.items()})

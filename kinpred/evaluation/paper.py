@@ -9,7 +9,7 @@ the paper does not state is absent.
 from __future__ import annotations
 
 PAPER_LABEL = "paper, real HHI-Assist"
-RUN_LABEL = "this run, synthetic data"
+ROLES = ("CG", "CR")  # the paper's agents: caregiver, care receiver
 
 _HORIZON_KEYS = ("85", "330", "580", "750", "1000", "avg")
 

@@ -15,9 +15,13 @@ from matplotlib.figure import Figure
 
 from kinpred.evaluation.metrics import HORIZONS_MS
 
-AGENT_COLORS = {"CG": "tab:blue", "CR": "tab:orange"}
-_OTHER_COLORS = ("tab:blue", "tab:orange")
+_AGENT_COLORS = ("tab:blue", "tab:orange")
 SYNTHETIC_NOTE = "this run, synthetic data"
+
+
+def agent_color(index: int) -> str:
+    """The color of the ``index``-th agent (the dataset's role order) in every plot."""
+    return _AGENT_COLORS[index % len(_AGENT_COLORS)]
 
 
 def row_label(row: dict) -> str:
@@ -31,14 +35,15 @@ def save_figure(figure: Figure, path: str | Path, dpi: int = 100) -> Path:
     return Path(path)
 
 
-def _agents(row: dict) -> list[str]:
-    """The agents of an evaluation row (HHI-Assist: CG, CR), in order."""
-    return list(row["mpjpe_per_frame_mm"])
+def row_roles(row: dict) -> list[str]:
+    """The agents of an evaluation row, in the dataset's role order (one or two, any names)."""
+    return list(row["mpjpe_mm"])
 
 
-def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path) -> Path:
-    """PNG: MPJPE (mm) per future frame for each row, one panel per agent, the paper's horizons marked."""
-    agents = _agents(rows[0])
+def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str = SYNTHETIC_NOTE) -> Path:
+    """PNG: MPJPE (mm) per future frame for each row, one panel per agent, the paper's horizons marked;
+    ``note`` says what data the figures were measured on."""
+    agents = row_roles(rows[0])
     figure = Figure(figsize=(5.5 * len(agents), 4.2), layout="constrained")
     axes = np.atleast_1d(figure.subplots(1, len(agents), sharey=True))
     for ax, agent in zip(axes, agents):
@@ -54,15 +59,15 @@ def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("MPJPE, pelvis-aligned (mm)")
     axes[-1].legend(fontsize=8)
-    figure.suptitle(f"MPJPE against horizon ({SYNTHETIC_NOTE})")
+    figure.suptitle(f"MPJPE against horizon ({note})")
     return save_figure(figure, path)
 
 
-def plot_link_length_traces(rows: Sequence[dict], path: str | Path) -> Path:
+def plot_link_length_traces(rows: Sequence[dict], path: str | Path, note: str = SYNTHETIC_NOTE) -> Path:
     """PNG: link length minus its length at the last observed frame over the window, mean and ±1 std
     band over the traced windows, per traced link (rows of panels) and agent (columns); frames at or
     before 0 ms are observed (ground truth), later ones predicted."""
-    agents = _agents(rows[0]) if rows else []
+    agents = row_roles(rows[0]) if rows else []
     traced = [row for row in rows if agents and row["link_length_trace_mm"].get(agents[0])]
     links = list(traced[0]["link_length_trace_mm"][agents[0]]) if traced else []
     columns = max(len(agents), 1)
@@ -86,7 +91,7 @@ def plot_link_length_traces(rows: Sequence[dict], path: str | Path) -> Path:
     if links:
         axes[0, -1].legend(fontsize=8)
         windows = traced[0]["link_length_trace_mm"]["windows"]
-        figure.suptitle(f"Link-length variation on {windows} random windows, mean ± std ({SYNTHETIC_NOTE})")
+        figure.suptitle(f"Link-length variation on {windows} random windows, mean ± std ({note})")
     return save_figure(figure, path)
 
 
@@ -100,7 +105,7 @@ def animate_window(truth: dict[str, np.ndarray], prediction: dict[str, np.ndarra
     """GIF of one window: every agent observed (solid), then ground truth (grey, dashed) and prediction
     (solid) over the future frames.
 
-    truth: agent (role, e.g. "CG", "CR") -> (T, J, 3) positions over the whole window, meters, Y up;
+    truth: agent (its role) -> (T, J, 3) positions over the whole window, meters, Y up;
     prediction: agent -> (F, J, 3) predicted future, T = observed + F.
     """
     from PIL import Image
@@ -123,7 +128,7 @@ def animate_window(truth: dict[str, np.ndarray], prediction: dict[str, np.ndarra
     lines = {(agent, kind): [ax.plot([], [], [], color=color, linestyle=style, linewidth=width)[0] for _ in bones]
              for n, agent in enumerate(truth)
              for kind, color, style, width in (("truth", "0.55", "--", 1.2),
-                                               ("shown", AGENT_COLORS.get(agent, _OTHER_COLORS[n % 2]), "-", 2.0))}
+                                               ("shown", agent_color(n), "-", 2.0))}
     for agent in truth:
         lines[(agent, "shown")][0].set_label(agent)
     ax.legend(loc="upper left", fontsize=8)

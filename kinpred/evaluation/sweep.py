@@ -24,11 +24,11 @@ from pathlib import Path
 
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import Plan, run_plan
+from kinpred.evaluation.plots import row_roles
 from kinpred.evaluation.report import markdown_table
 
 SWEEP_TYPES = {"preset": str, "couplings": list, "data_seed": int}
 SWEEP_NAME = "sweep.json"
-AGENTS = ("CG", "CR")
 
 
 def checked_sweep(table: dict, path: Path) -> dict:
@@ -62,14 +62,15 @@ def coupling_dataset(root: Path, preset: str, coupling: float, seed: int, progre
 
 
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
-    """{"<entry> / <compare>": {"CG": ratio, "CR": ratio}} of average MPJPE, for each row with a compare."""
+    """{"<entry> / <compare>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each row
+    with a compare."""
     by_name = {row["name"]: row for row in rows}
     out = {}
     for row in rows:
         reference = by_name.get(row.get("compare"))
         if reference is not None:
             out[f"{row['name']} / {reference['name']}"] = {
-                agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in AGENTS}
+                agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in row_roles(row)}
     return out
 
 
@@ -99,32 +100,39 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
 def sweep_table(points: Sequence[dict]) -> str:
     """Markdown: per coupling, each ratio and the probe's partner and delayed gains, per agent."""
     names = list(points[0]["ratios"])
-    header = (["coupling"] + [f"{name} {agent}" for name in names for agent in AGENTS]
-              + [f"probe {kind} gain {agent}" for kind in ("partner", "delayed") for agent in AGENTS])
-    lines = [[f"{point['coupling']:g}"] + [f"{point['ratios'][name][agent]:.3f}" for name in names for agent in AGENTS]
-             + [f"{point['probe'][agent][kind]:+.1%}" for kind in ("partner", "delayed") for agent in AGENTS]
+    agents = _agents(points)
+    header = (["coupling"] + [f"{name} {agent}" for name in names for agent in agents]
+              + [f"probe {kind} gain {agent}" for kind in ("partner", "delayed") for agent in agents])
+    lines = [[f"{point['coupling']:g}"] + [f"{point['ratios'][name][agent]:.3f}" for name in names for agent in agents]
+             + [f"{point['probe'][agent][kind]:+.1%}" for kind in ("partner", "delayed") for agent in agents]
              for point in points]
     return markdown_table(header, lines)
+
+
+def _agents(points: Sequence[dict]) -> list[str]:
+    """The agents of the sweep, in role order: the probe's (the generated dataset's roles)."""
+    return list(points[0]["probe"])
 
 
 def plot_sweep(points: Sequence[dict], path: str | Path) -> Path:
     """PNG: the MPJPE ratios (left) and the probe gains (right) against the coupling, per agent."""
     from matplotlib.figure import Figure
 
-    from kinpred.evaluation.plots import AGENT_COLORS, SYNTHETIC_NOTE, save_figure
+    from kinpred.evaluation.plots import SYNTHETIC_NOTE, agent_color, save_figure
 
     couplings = [point["coupling"] for point in points]
+    agents = _agents(points)
     figure = Figure(figsize=(11, 4.2), layout="constrained")
     left, right = figure.subplots(1, 2)
     for k, name in enumerate(points[0]["ratios"]):
-        for agent in AGENTS:
-            left.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=AGENT_COLORS[agent],
+        for n, agent in enumerate(agents):
+            left.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=agent_color(n),
                       linestyle=("-", "--", ":")[k % 3], label=f"{name}, {agent}")
         for kind, style in (("partner", "-"), ("delayed", "--")):
-            for agent in AGENTS:
+            for n, agent in enumerate(agents):
                 if k == 0:
                     right.plot(couplings, [100 * p["probe"][agent][kind] for p in points], marker="o",
-                               color=AGENT_COLORS[agent], linestyle=style, label=f"{kind} gain, {agent}")
+                               color=agent_color(n), linestyle=style, label=f"{kind} gain, {agent}")
     left.axhline(1.0, color="0.6", linewidth=0.8)
     left.set(xlabel="coupling C", ylabel="average MPJPE ratio", title="models")
     right.axhline(0.0, color="0.6", linewidth=0.8)
