@@ -15,6 +15,7 @@ from fixture_files import BANDAI_WALK, CMU_WALK
 from kinpred.cli import main
 from kinpred.data import load_windows
 from kinpred.data.dataset import load_description
+from kinpred.export import replay_motion_csv
 from kinpred.skeleton.bvh import read_bvh, write_bvh
 from kinpred.skeleton.fk import fk_positions
 from kinpred.skeleton.reroot import Z_UP_TO_Y_UP
@@ -194,3 +195,21 @@ def test_two_agents_of_another_skeleton_train_and_evaluate(two_people, tmp_path,
     code, out, _ = run_cli(capsys, "predict", "--run", run, "--agent", root / "take0_a.bvh", "--agent",
                            root / "take0_b.bvh", "--at", "2.0", "--out", tmp_path / "p")
     assert code == 0 and (tmp_path / "p" / "leader.bvh").is_file() and (tmp_path / "p" / "follower.json").is_file()
+    # export --prediction follows the run's roles and reads the sources as its data were read (Z up, cm).
+    code, out, _ = run_cli(capsys, "export", "--prediction", tmp_path / "p", "--out", tmp_path / "x", "--limits",
+                           "wide")
+    assert code == 0 and "LEADER" in out and "FOLLOWER" in out
+    for role, source in (("leader", "take0_a"), ("follower", "take0_b")):
+        (sidecar_path,) = (tmp_path / "x").glob(f"{source}_{role}_*[!y].json")  # not the .trajectory.json
+        sidecar = json.loads(sidecar_path.read_text())
+        assert sidecar["role"] == role and sidecar["observed_frames"] == 24 and sidecar["validation"]["replay_consistent"]
+        stem = sidecar_path.with_suffix("")
+        replayed = replay_motion_csv(stem.with_suffix(".urdf"), stem.with_suffix(".motion.csv"))
+        # Observed frames 1.0 s + k/24 s: source frames 30 + 1.25 k at 30 fps, exact where k is a multiple of 4.
+        names, expected = scipy_positions(root / f"{source}.bvh", 0.01)
+        expected = expected[30:60:5] @ Z_UP_TO_Y_UP.T
+        order = [names.index(name) for name in sidecar["joint_names"]]
+        np.testing.assert_allclose(replayed[:24:4], expected[:, order], atol=1e-4)
+        if not sidecar["fitted"]:  # an angle model: pinocchio reproduces the predicted positions
+            document = json.loads((tmp_path / "p" / f"{role}.json").read_text())
+            np.testing.assert_allclose(replayed[24:], document["positions"], atol=1e-5)

@@ -130,3 +130,19 @@ def test_export_of_kinpred_predict_output(dataset, angle_run, tmp_path):
         np.testing.assert_allclose(replayed[:24], reference_positions(person)[120:240:5], atol=1e-5, rtol=0)
         document = json.loads((predicted / f"{role}.json").read_text())
         np.testing.assert_allclose(replayed[24:], document["positions"], atol=1e-5, rtol=0)
+
+
+def test_export_of_kinpred_predict_output_written_before_it_named_its_roles(dataset, angle_run, tmp_path):
+    """Older predict outputs name no roles: they are an HHI-Assist run's cg.json / cr.json."""
+    root, written = dataset
+    predicted = tmp_path / "predicted"
+    assert main(["predict", "--run", str(angle_run), "--cg", str(written[0].path), "--cr", str(written[1].path),
+                 "--at", "2.0", "--out", str(predicted)]) == 0
+    for role in ("cg", "cr"):
+        document = json.loads((predicted / f"{role}.json").read_text())
+        assert document["roles"] == ["CG", "CR"]
+        del document["roles"], document["dataset"]
+        (predicted / f"{role}.json").write_text(json.dumps(document))
+    assert main(["export", "--prediction", str(predicted), "--out", str(tmp_path / "export")]) == 0
+    assert sorted(path.name for path in (tmp_path / "export").glob("*.urdf")) == [
+        "AA-RM_ChairSideAssist_Take_1_2023-07-26_cg_AA.urdf", "AA-RM_ChairSideAssist_Take_1_2023-07-26_cr_RM.urdf"]

@@ -7,8 +7,9 @@
   ``.torques.csv``. ``--limits`` and ``--mass`` shape the URDF (as in ``kinpred urdf``). RUN is a run folder or a
   baseline name (zero_vel, const_vel); TAKE is a take name, or ``PAIR/TAKE`` where names repeat across pairs.
 - ``kinpred export --prediction PRED_DIR [--observed-s S] --out DIR``: the same files per agent from the
-  output of ``kinpred predict`` (its cg.json / cr.json), the observed frames read again from the source BVH
-  files named there (the ``S`` seconds before the prediction, default 1).
+  output of ``kinpred predict`` (its ``<role>.json`` per role of the run; HHI-Assist: cg.json / cr.json), the
+  observed frames read again from the source BVH files named there, as the run's data were read (the ``S``
+  seconds before the prediction, default 1).
 """
 
 from __future__ import annotations
@@ -106,39 +107,66 @@ def _export_config(args):
     return ExportConfig(args.max_joint_velocity, IKConfig(iterations=args.ik_iterations), args.limits, args.mass)
 
 
-def _export_predict_output(args) -> list:
-    """Export the cg.json / cr.json written by ``kinpred predict``: predicted frames from the JSON, observed
-    frames (and the subjects' offsets) from the source BVH files it names."""
+_PREDICT_KEYS = ("source", "fps", "start_s", "frames", "positions", "root_translation", "local_rotations", "fitted",
+                 "run", "representation")
+
+
+def _predict_document(path: Path) -> dict:
+    """One ``<role>.json`` of ``kinpred predict``, or KinpredError naming the file."""
     import json
 
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise KinpredError(f"cannot read a kinpred predict output: {error}", path=path) from None
+    missing = [key for key in _PREDICT_KEYS if not isinstance(document, dict) or key not in document]
+    if missing:
+        raise KinpredError(f"not a kinpred predict output: no {', '.join(missing)}", path=path)
+    return document
+
+
+def _predict_documents(folder: Path) -> tuple[list[str], list[dict], object]:
+    """(the roles in lower case, their ``<role>.json`` documents, the dataset description the source files are
+    read with) of a ``kinpred predict`` folder. Each document names the run's roles; outputs written before
+    it did are an HHI-Assist run's (cg.json, cr.json)."""
+    import json
+
+    from kinpred.data.dataset import HHI_ASSIST, description_from_state
+
+    roles, description = HHI_ASSIST.roles, HHI_ASSIST
+    for path in sorted(folder.glob("*.json")):  # <role>.json beside <role>.bvh; other files may be there
+        try:
+            document = json.loads(path.read_text(encoding="utf-8")) if path.with_suffix(".bvh").is_file() else None
+        except (OSError, ValueError):
+            continue
+        if isinstance(document, dict) and "roles" in document:
+            roles, description = document["roles"], description_from_state(document.get("dataset"))
+            break
+    roles = [role.lower() for role in roles]
+    return roles, [_predict_document(folder / f"{role}.json") for role in roles], description
+
+
+def _export_predict_output(args) -> list:
+    """Export the ``<role>.json`` files written by ``kinpred predict``: predicted frames from the JSON,
+    observed frames (and the subjects' offsets) from the source files it names."""
     import torch
 
     from kinpred.cli.predict import observed_window
-    from kinpred.data.dataset import HHI_ASSIST
     from kinpred.data.protocol import Protocol
     from kinpred.export import AgentInfo, export_prediction
     from kinpred.skeleton.skeleton import AgentState
 
     config = _export_config(args)
-    roles = [role.lower() for role in HHI_ASSIST.roles]  # `kinpred predict` output of an HHI-Assist run
-    documents = []
-    for role in roles:
-        path = args.prediction / f"{role}.json"
-        try:
-            documents.append(json.loads(path.read_text(encoding="utf-8")))
-        except (OSError, ValueError) as error:
-            raise KinpredError(f"cannot read a kinpred predict output: {error}", path=path) from None
-        missing = [key for key in ("source", "fps", "start_s", "frames", "positions", "root_translation",
-                                   "local_rotations", "fitted", "run", "representation") if key not in documents[-1]]
-        if missing:
-            raise KinpredError(f"not a kinpred predict output: no {', '.join(missing)}", path=path)
+    if not args.prediction.is_dir():
+        raise KinpredError("not a folder (a `kinpred predict --out` folder)", path=args.prediction)
+    roles, documents, description = _predict_documents(args.prediction)
     fps, frames, start = documents[0]["fps"], documents[0]["frames"], documents[0]["start_s"]
     observed_frames = round(args.observed_s * fps)
     if observed_frames < 1:
         raise KinpredError(f"--observed-s must cover at least one frame at {fps:g} fps")
     protocol = Protocol(fps=fps, observed=observed_frames, future=frames)
     sources = [Path(document["source"]) for document in documents]
-    windows, skeletons, _ = observed_window(sources, start, protocol)
+    windows, skeletons, _ = observed_window(sources, start, protocol, description)
     observed, predicted, infos = [], [], []
     for role, document, window, source in zip(roles, documents, windows, sources):
         offsets = window.offsets[0]
@@ -148,22 +176,25 @@ def _export_predict_output(args) -> list:
         # A fitted (position-model) prediction is fitted again here, so the export reports its IK residual.
         rotations = None if document["fitted"] else as_tensor("local_rotations")
         predicted.append(AgentState(as_tensor("positions"), as_tensor("root_translation"), rotations, offsets))
-        subject, label = _subject_and_take(source, role)
+        subject, label = _subject_and_take(source, role, description.builtin)
         infos.append(AgentInfo(subject, role, document["run"], document["representation"], fps,
                                start - observed_frames / fps, label))
     skeletons = [skeleton.with_offsets(state.offsets.double().numpy()) for skeleton, state in zip(skeletons, observed)]
     return export_prediction(observed, predicted, skeletons, infos, args.out, config)
 
 
-def _subject_and_take(source: Path, role: str) -> tuple[str, str]:
-    """(subject initials, ``PAIR_TAKE``) from an HHI-Assist file name; (role, file stem) for other names."""
+def _subject_and_take(source: Path, role: str, hhi_assist: bool) -> tuple[str, str]:
+    """(subject initials, ``PAIR_TAKE``) from an HHI-Assist file name; (role, file stem) for other names and
+    other datasets."""
     from kinpred.data.names import parse_take_filename
 
     try:
-        parsed = parse_take_filename(source.name)
+        parsed = parse_take_filename(source.name) if hhi_assist else None
     except KinpredError:
+        parsed = None
+    if parsed is None:
         return role, source.stem
-    return (parsed.cg if role == "cg" else parsed.cr), f"{parsed.pair}_{parsed.take_name}"
+    return getattr(parsed, role), f"{parsed.pair}_{parsed.take_name}"  # role: cg or cr, the name's fields
 
 
 def _report(exports: list, args) -> int:

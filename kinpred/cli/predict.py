@@ -4,7 +4,8 @@ Reads one BVH file per agent of the run (``--agent`` once per agent, in the run'
 for HHI-Assist), as the run's training data were read (unit, up axis, pelvis), resamples them to the run's
 protocol rate, observes the second before ``--at`` and predicts the next one. Writes per agent
 ``DIR/<role>.bvh`` (the predicted frames) and ``DIR/<role>.json`` (positions, root translation and local
-rotations of the predicted frames); roles in lower case (HHI-Assist: cg, cr). Position models predict no
+rotations of the predicted frames, the run's roles and how its data are read, for ``kinpred export
+--prediction``); roles in lower case (HHI-Assist: cg, cr). Position models predict no
 angles: their BVH comes from inverse kinematics (kinpred.export.fit_urdf_angles, warm-started from the last
 observed pose), and the JSON says so, with the fit's residual.
 """
@@ -103,9 +104,11 @@ def predicted_rotations(future, observed, skeleton) -> tuple[torch.Tensor, dict 
 
 def agent_json(future, rotations: torch.Tensor, fit: dict | None, role: str, source: Path, run, start_s: float,
                skeleton, bvh: str) -> dict:
-    """The JSON sidecar of one agent's predicted frames (F frames from ``start_s``), meters."""
+    """The JSON sidecar of one agent's predicted frames (F frames from ``start_s``), meters; ``roles`` (every
+    agent's, in order) and ``dataset`` (kinpred.data.dataset.dataset_state; None: HHI-Assist) are the run's."""
     return {
-        "role": role.upper(), "source": str(source), "run": run.name, "representation": run.representation,
+        "role": role.upper(), "roles": list(run.roles), "dataset": run.dataset, "source": str(source),
+        "run": run.name, "representation": run.representation,
         "fps": run.protocol.fps, "start_s": start_s, "frames": int(future.positions.shape[0]), "units": "m",
         "joint_names": list(skeleton.names), "bvh": bvh, "fitted": fit is not None, "ik": fit,
         "positions": future.positions.tolist(), "root_translation": future.root_translation.tolist(),
