@@ -12,7 +12,7 @@ from kinpred.cli.options import add_device_option
 def register(subparsers) -> None:
     parser = subparsers.add_parser("experiment", help="train/evaluate a plan of runs and write the report")
     parser.add_argument("--plan", type=Path, required=True, help="plan file, e.g. configs/experiments/cpu.toml")
-    parser.add_argument("--data", type=Path, help="dataset directory (HHI-Assist layout); not for a [sweep] plan")
+    parser.add_argument("--data", type=Path, help="an indexed dataset directory (any dataset); not for a [sweep] plan")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: runs/, results.json, plots/, report.md")
     add_device_option(parser)
