@@ -7,20 +7,10 @@ import re
 
 import numpy as np
 import pytest
-import torch
 
 from kinpred.cli import main
 from kinpred.evaluation.demo import DemoSettings, run_demo
 from kinpred.evaluation.experiment import read_results
-
-
-@pytest.fixture
-def one_thread():
-    """One torch thread: on a busy 2-core machine two threads mostly wait for each other."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.mark.slow

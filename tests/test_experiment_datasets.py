@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from byo_data import bandai_folder
 from keypoint_builders import write_two_person_dataset
 
@@ -37,12 +36,7 @@ paper = "IDD"
 """
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def write_plan(folder: Path) -> Path:

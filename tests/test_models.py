@@ -20,13 +20,7 @@ TINY = dict(blocks=1, channels=16, heads=2, ff=16, step_embedding=16, frame_embe
 SKIP = dict(tokens="joint", time_basis="dct", prediction="x0", condition_skip=True, mean_path_blocks=0)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """These tiny models run fastest on one thread (and do not fight the other tests for the cores)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tiny models: fastest on one thread
 
 
 def plain(batch, frames=T, observed=O):

@@ -76,10 +76,9 @@ def contact_errors_mm(pred_cg: torch.Tensor, pred_cr: torch.Tensor, cg: torch.Te
 
 class InteractionAccumulator:
     """Sums of the interaction metrics over batches of windows (float64 on the CPU); roles: the two agents'
-    names (HHI-Assist: CG, CR); joint_names: the tree's, for its hands."""
+    names, the one whose hands count first (HHI-Assist: CG, CR); joint_names: the tree's, for its hands."""
 
-    def __init__(self, future: int, parents: Sequence[int], roles: Sequence[str] = ("CG", "CR"),
-                 joint_names: Sequence[str] = ()):
+    def __init__(self, future: int, parents: Sequence[int], roles: Sequence[str], joint_names: Sequence[str] = ()):
         self.parents, self.roles, self.hands = tuple(parents), tuple(roles), hand_joints(joint_names)
         self.root = {role: torch.zeros(future, dtype=torch.float64) for role in self.roles}
         self.relative = torch.zeros(future, dtype=torch.float64)
@@ -87,7 +86,7 @@ class InteractionAccumulator:
         self.contact_sum, self.contact_count, self.contact_windows = 0.0, 0, 0
 
     def add(self, predicted: tuple, truth: tuple, observed: int) -> None:
-        """predicted: (cg, cr) future states (B, F, ...); truth: (cg, cr) whole windows (B, T, ...)."""
+        """predicted: both agents' future states (B, F, ...), in role order; truth: their whole windows (B, T, ...)."""
         pred_cg, pred_cr = (state.positions.detach().to("cpu", torch.float64) for state in predicted)
         future = pred_cg.shape[-3]
         cg, cr = (state.positions[:, observed:observed + future].to("cpu", torch.float64) for state in truth)

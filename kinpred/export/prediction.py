@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -56,8 +57,9 @@ class ExportConfig:
 
 @dataclass(frozen=True)
 class AgentInfo:
-    """Who and what is exported: subject initials, role ("cg"/"cr"), the model and its representation,
-    fps, the time of the first exported frame in the take (seconds), and the source (e.g. the take)."""
+    """Who and what is exported: the subject (HHI-Assist: initials), the role (lower case; HHI-Assist: cg, cr),
+    the model and its representation, fps, the time of the first exported frame in the take (seconds), and
+    the source (e.g. the take)."""
 
     subject: str
     role: str
@@ -233,10 +235,10 @@ def export_agent(observed: AgentState, predicted: AgentState, skeleton: Skeleton
     return AgentExport(urdf_path, csv_path, bvh_path, json_path, sidecar, trajectory_path, torques_path)
 
 
-def export_prediction(observed: tuple[AgentState, AgentState], predicted: tuple[AgentState, AgentState],
-                      skeletons: tuple[Skeleton, Skeleton], infos: tuple[AgentInfo, AgentInfo],
+def export_prediction(observed: Sequence[AgentState], predicted: Sequence[AgentState],
+                      skeletons: Sequence[Skeleton], infos: Sequence[AgentInfo],
                       out_dir: str | Path, config: ExportConfig = ExportConfig()) -> list[AgentExport]:
-    """Export both agents (CG, CR) of one prediction into ``out_dir``, one stem per agent
+    """Export every agent of one prediction (one per role) into ``out_dir``, one stem per agent
     (``<source>_<role>_<subject>``, or ``<role>_<subject>`` without a source).
 
     observed[a]: (O, ...) frames; predicted[a]: (F, ...) frames, one window (no batch axis).
