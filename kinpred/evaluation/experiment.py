@@ -252,7 +252,7 @@ class PlanResults:
     rows: list[dict]
     runs: dict[str, object]
     windows: dict[str, object]
-    source: object = None
+    source: object
 
 
 def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
@@ -377,9 +377,9 @@ def write_figures(results: PlanResults, plots_dir: str | Path, example: ExampleW
     traces (the paper's Fig. 4) and, given an example window, its GIF, each labeled with the data
     (``results.source``). Returns caption -> file."""
     from kinpred.evaluation.plots import animate_window, plot_link_length_traces, plot_mpjpe_vs_horizon
-    from kinpred.evaluation.report import DataSource, is_main_row
+    from kinpred.evaluation.report import is_main_row
 
-    source = results.source or DataSource()
+    source = results.source
     plots_dir = Path(plots_dir)
     plots_dir.mkdir(parents=True, exist_ok=True)
     test_rows = [row for row in results.rows if row["split"] == "test"]
