@@ -241,8 +241,9 @@ def test_at_strong_coupling_contact_holds_and_the_receiver_stands_up(tmp_path):
     hands = cg[:, [J["LeftHand"], J["RightHand"]]]
     distance = np.linalg.norm(hands[:, :, None] - body[:, None], axis=-1).min(axis=-1)
     # Held through the rise: at coupling 0 and 1 within 0.21 m of the nearest joint or link midpoint, at 2
-    # (both trunks pushed twice as far) one hand comes up to 0.27 m away (measured on this take).
-    assert (distance[contact:contact + int(3 * FPS)] < 0.3).all()
+    # (both trunks pushed 4/3 as far) one hand comes up to 0.23 m away (measured on this take; 0.27 m when
+    # the pushes grew with C itself).
+    assert (distance[contact:contact + int(3 * FPS)] < 0.25).all()
     leg = np.linalg.norm(cr[0, J["LeftUpLeg"]] - cr[0, J["LeftLeg"]]) + np.linalg.norm(
         cr[0, J["LeftLeg"]] - cr[0, J["LeftFoot"]])
     assert cr[-1, J["Hips"], 1] > 0.85 * leg  # standing: the pelvis near leg length above the floor

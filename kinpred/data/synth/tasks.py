@@ -155,6 +155,13 @@ def lean_angles(displacement: np.ndarray, yaw: np.ndarray, trunk: float) -> np.n
     return angles
 
 
+def lean_strength(coupling: float) -> float:
+    """The share of the partner's lean taken on, per TRANSMITTED_LEAN: 2C / (1 + C), so C at 0 and 1 and
+    growing more slowly above (4/3 at C = 2): with C itself, at C = 2 a caregiver hand came 0.27 m from the
+    receiver's body (0.21 m at C <= 1) on the tiny preset's side-assist take, with 2C / (1 + C) 0.23 m."""
+    return 2.0 * coupling / (1.0 + coupling)
+
+
 def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Roles, coupling: float,
                  lag_s: float, yaws: tuple[np.ndarray, np.ndarray], trunks: tuple[float, float],
                  receiver_upright: np.ndarray | float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -162,7 +169,7 @@ def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Rol
     and the caregiver's own (F, 3) pelvis sway (world frame, for :func:`caregiver_body`).
 
     Each agent sways on its own; while in contact (``couple.reach``) its trunk also takes on
-    ``coupling * TRANSMITTED_LEAN`` of the partner's own lean (the caregiver's: with its pelvis sway)
+    ``lean_strength(coupling) * TRANSMITTED_LEAN`` of the partner's own lean (the caregiver's: with its pelvis sway)
     ``lag_s`` later, as the same displacement in the world (the hands push and pull, each adjusts to what
     it feels). So the partner's past says where
     an agent's shoulders go next, in the agent's frame as in the world; at coupling 0 nothing of it.
@@ -177,7 +184,7 @@ def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Rol
              lean_vector(own[1], yaws[1], trunks[1])]
     shift = int(round(lag_s * fps))
     lagged = [np.concatenate([np.repeat(x[:1], shift, axis=0), x[:frames - shift]]) for x in leans]
-    weight = coupling * TRANSMITTED_LEAN * couple.reach
+    weight = lean_strength(coupling) * TRANSMITTED_LEAN * couple.reach
     weights = (weight[:, None], (weight * receiver_upright)[:, None])
     cg_idle, cr_idle = (own[agent] + lean_angles(weights[agent] * lagged[1 - agent], yaws[agent], trunks[agent])
                         for agent in (0, 1))
