@@ -5,12 +5,15 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+from byo_data import cmu_folder
+from kinpred.cli import main
 from kinpred.data import index_dataset, load_windows, write_manifest
 from kinpred.evaluation.evaluate import evaluate
 from kinpred.evaluation.plausibility import (contact_joints, floor_penetration_mm, foot_joints, foot_skating,
                                              limit_violations, peak_velocity_acceleration)
 from kinpred.skeleton.hhi import HHI_JOINT_NAMES
 from kinpred.skeleton.limits import JointLimits
+from kinpred.skeleton.urdf import rotations_to_urdf_angles
 from kinpred.training import baseline_run
 from data_builders import write_take
 
@@ -105,3 +108,43 @@ def test_zero_vel_holds_still_and_the_ground_truth_is_the_reference(windows):
         assert 0.0 <= truth["limit_violation_share"] <= 1.0
         # Fewer windows than the IK covers: the IK's windows are all of them, the same reference.
         assert row["plausibility"][agent]["ground_truth_ik_windows"] == truth
+
+
+def bvh_rotation_channels(path) -> tuple[list[str], list[str], np.ndarray]:
+    """Joint names, each joint's rotation axes as written (e.g. "ZYX") and the (F, J, 3) rotation channel values
+    in degrees, read straight from the file's text."""
+    names, axes, columns, table = [], [], [], None
+    lines = path.read_text().splitlines()
+    for number, line in enumerate(lines):
+        tokens = line.split()
+        if tokens[:1] in (["ROOT"], ["JOINT"]):
+            names.append(tokens[1])
+        elif tokens[:1] == ["CHANNELS"]:
+            rotations = [i for i, channel in enumerate(tokens[2:]) if channel.endswith("rotation")]
+            first = sum(int(t.split()[1]) for t in lines[:number] if t.split()[:1] == ["CHANNELS"])
+            columns.append([first + i for i in rotations])
+            axes.append("".join(tokens[2 + i][0] for i in rotations))
+        elif tokens[:2] == ["Frame", "Time:"]:
+            table = np.array([[float(v) for v in row.split()] for row in lines[number + 1:] if row.strip()])
+    return names, axes, np.stack([table[:, joint] for joint in columns], axis=1)
+
+
+def test_angles_of_a_recording_in_other_channel_orders_are_its_own(tmp_path):
+    """CMU files (ZYX legs and spine, ZXY arms): the evaluation windows' skeleton keeps each joint's order of
+    the file, so the plausibility's Euler angles are scipy's angles of the file's channel values in that order."""
+    root = tmp_path / "cmu"
+    cmu_folder(root, count=3, frames=240)
+    assert main(["index", str(root), "--agents", "1", "--unit", str(0.0254 / 0.45), "--split-by", "take"]) == 0
+    windows = load_windows(root, "train", progress=False)
+    names, axes, degrees = bvh_rotation_channels(root / windows.takes[0].files[0])
+    assert windows.joint_names == tuple(names) and set(axes) == {"ZYX", "ZXY"}
+    assert windows.channel_orders == tuple(axes)
+    # 120 -> 24 fps keeps every fifth source frame; joint 0 (the root) is not a URDF joint.
+    rotations = windows.agents[0].local_rotations[:len(degrees[::5])].double()
+    angles = rotations_to_urdf_angles(rotations, windows.skeleton(windows.agents[0].offsets[0]))
+    angles = angles.unflatten(-1, (len(names) - 1, 3)).numpy()
+    for joint in range(1, len(names)):
+        order = axes[joint]
+        expected = Rotation.from_euler(order, degrees[::5, joint], degrees=True).as_euler(order)
+        wrapped = np.angle(np.exp(1j * (angles[:, joint - 1] - expected)))
+        np.testing.assert_allclose(wrapped, 0.0, atol=1e-4, err_msg=names[joint])

@@ -9,12 +9,13 @@ import math
 import pytest
 import torch
 
+from kinpred.data.dataset import HHI_ASSIST
 from kinpred.data.protocol import Protocol
 from kinpred.data.windows import StackedFrames, WindowSet
 from kinpred.errors import KinpredError
 from kinpred.models import IDDConfig
 from kinpred.skeleton.fk import ForwardKinematics
-from kinpred.skeleton.hhi import HHI_PARENTS
+from kinpred.skeleton.hhi import HHI_CHANNEL_ORDER, HHI_JOINT_NAMES, HHI_PARENTS
 from kinpred.skeleton.rotations import rotvec_to_rotmat
 from kinpred.training import (CHECKPOINT_NAME, DataConfig, RunConfig, TrainConfig, TrainingDiverged,
                               load_checkpoint, load_run, save_checkpoint)
@@ -45,7 +46,7 @@ def smooth_windows(takes: int = 2, frames: int = 40, seed: int = 0) -> WindowSet
     window_take = torch.arange(takes).repeat_interleave(len(starts))
     window_start = torch.tensor(starts).repeat(takes)
     return WindowSet([], PROTOCOL, HHI_PARENTS, torch.arange(takes) * frames, window_take, window_start,
-                     tuple(agents))
+                     tuple(agents), HHI_JOINT_NAMES, (HHI_CHANNEL_ORDER,) * joints, HHI_ASSIST)
 
 
 def tiny_config(**train) -> RunConfig:

@@ -1,4 +1,6 @@
-"""The dataset manifest: one row per take, ``DIR/manifest.csv``; authoritative when present."""
+"""HHI-Assist's manifest (the built-in description's layout): one row per take, ``DIR/manifest.csv``;
+authoritative when present. A described dataset's rows are kinpred.data.dataset.DatasetTake; the CSV helpers
+here serve both."""
 
 from __future__ import annotations
 
@@ -43,10 +45,11 @@ class Take:
     def name(self) -> str:
         return f"{self.pair}/{self.take}"
 
-    def subjects(self, roles: tuple[str, ...] = ("CG", "CR")) -> tuple[str, str]:
-        """Who the caregiver and the care receiver are: the pair's initials (``AA-RM`` -> AA, RM)."""
+    def subjects(self, roles: tuple[str, ...]) -> tuple[str, ...]:
+        """A name per agent of ``roles`` (as :meth:`kinpred.data.dataset.DatasetTake.subjects`): the pair's
+        initials (``AA-RM`` -> AA, RM), else ``<pair>-<role>``."""
         parts = self.pair.split("-")
-        return tuple(parts) if len(parts) == 2 else (f"{self.pair}-cg", f"{self.pair}-cr")
+        return tuple(parts) if len(parts) == len(roles) else tuple(f"{self.pair}-{role.lower()}" for role in roles)
 
 
 def _row_error(message: str, path: Path, line: int) -> KinpredError:

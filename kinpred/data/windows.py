@@ -29,7 +29,7 @@ from kinpred.data.splits import split_takes
 from kinpred.errors import KinpredError
 from kinpred.skeleton.bvh import read_bvh, read_bvh_header
 from kinpred.skeleton.fk import ForwardKinematics
-from kinpred.skeleton.hhi import HHI_JOINT_NAMES, is_hhi_skeleton
+from kinpred.skeleton.hhi import is_hhi_skeleton
 from kinpred.skeleton.reroot import find_pelvis, reroot_at, subtree_from, z_up_to_y_up
 from kinpred.skeleton.skeleton import AgentState, Skeleton
 
@@ -170,8 +170,9 @@ class WindowSet:
 
     takes: the K takes; take_first_frame (K,): where each take's frames begin in the stacked frames;
     window_take (N,), window_start (N,): each window's take index and start frame; agents: each agent's
-    frames, in the order of ``roles`` (HHI-Assist: CG, CR); joint_names: the tree's joint names (pelvis
-    first); description: the dataset's (unit, up axis, pelvis), so that predictions read new files alike.
+    frames, in the order of the description's roles; joint_names: the tree's joint names (pelvis first);
+    channel_orders: each joint's Euler order in the files (as exported; a position dataset's: the fit's);
+    description: the dataset's (roles, unit, up axis, pelvis), so that predictions read new files alike.
     """
 
     takes: list[Take]
@@ -181,9 +182,18 @@ class WindowSet:
     window_take: torch.Tensor
     window_start: torch.Tensor
     agents: tuple[StackedFrames, ...]
-    roles: tuple[str, ...] = ("CG", "CR")
-    joint_names: tuple[str, ...] = HHI_JOINT_NAMES
-    description: DatasetDescription = HHI_ASSIST
+    joint_names: tuple[str, ...]
+    channel_orders: tuple[str, ...]
+    description: DatasetDescription
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return self.description.roles
+
+    def skeleton(self, offsets: torch.Tensor) -> Skeleton:
+        """The windows' skeleton with one subject's offsets (J, 3) (no End Sites: the windows keep none)."""
+        return Skeleton(self.joint_names, self.skeleton_parents, offsets.detach().cpu().double().numpy(),
+                        self.channel_orders)
 
     def __len__(self) -> int:
         return int(self.window_start.shape[0])
@@ -293,7 +303,15 @@ def load_windows(root: str | Path, split: str, protocol: Protocol = Protocol(),
     window = torch.tensor(starts, dtype=torch.long).reshape(-1, 2)
     return WindowSet(takes, protocol, tree[0], torch.from_numpy(first).long(), window[:, 0].clone(),
                      window[:, 1].clone(), tuple(StackedFrames(**stacked[role]) for role in roles),
-                     description.roles, tree[1], description)
+                     tree[1], channel_orders(root / takes[0].files[0], description, tree[1]), description)
+
+
+def channel_orders(path: Path, description: DatasetDescription, names: tuple[str, ...]) -> tuple[str, ...]:
+    """The Euler order of each of the joints ``names`` in the file at ``path`` (its header; a position
+    dataset's: the fitted skeleton's)."""
+    skeleton = loaded_skeleton(path, description, names)
+    orders = dict(zip(skeleton.names, skeleton.channel_orders))
+    return tuple(orders[name] for name in names)
 
 
 def load_take_arrays(root: str | Path, take, protocol: Protocol = Protocol(),

@@ -44,7 +44,7 @@ from kinpred.evaluation.aggregate import best_of_n
 from kinpred.evaluation.interaction import InteractionAccumulator
 from kinpred.evaluation.metrics import (MM_PER_M, calibrated_link_lengths, link_lengths, link_names,
                                         mpjpe_at_horizons, pose_errors_mm)
-from kinpred.evaluation.plausibility import PlausibilityAccumulator, window_skeleton
+from kinpred.evaluation.plausibility import PlausibilityAccumulator
 from kinpred.evaluation.probabilistic import PROBABILISTIC_METRICS, ProbabilisticAccumulator
 from kinpred.models.base import network_ablated
 from kinpred.skeleton import AgentState
@@ -227,7 +227,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
                 accumulator.add(prediction, truth, protocol.observed, parents,
                                 in_trace[start:start + batch_size], scored[agent].positions)
                 plausibility[agent] = plausibility[agent] or PlausibilityAccumulator(
-                    window_skeleton(windows.joint_names, parents, truth.offsets[0]), protocol.fps)
+                    windows.skeleton(truth.offsets[0]), protocol.fps)
                 plausibility[agent].add(prediction, truth, protocol.observed)
                 if recorded is not None:
                     fit_residuals[agent].add(pose_errors_mm(truth.positions[:, protocol.observed:],

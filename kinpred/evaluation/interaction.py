@@ -1,21 +1,21 @@
-"""Interaction metrics: where the two bodies are and whether the caregiver's hands stay on the receiver.
+"""Interaction metrics: where the two bodies are and whether the first agent's hands stay on the second's body.
 
 MPJPE is pelvis-aligned, so it ignores both. These metrics work on global (world-frame) positions, the
 frame ``Run.predict`` returns (a model predicting in a canonical frame is decoded back to the world):
 
 - ``root_mm`` (per agent): ``||p̂_pelvis(t) − p_pelvis(t)||``, the global pelvis trajectory error;
-- ``relative_pelvis_mm``: ``||(p̂_CR − p̂_CG)(t) − (p_CR − p_CG)(t)||`` with pelvis positions, where the
-  receiver is relative to the caregiver;
-- ``contact_mm``: over the future frames and caregiver hands where the ground truth has contact (the hand
-  joint within CONTACT_THRESHOLD_M of the receiver's body), ``|d̂ − d|`` with d the distance from the
-  hand to its nearest receiver body point (the joints and the midpoints of the links).
+- ``relative_pelvis_mm``: ``||(p̂_2 − p̂_1)(t) − (p_2 − p_1)(t)||`` with the agents' pelvis positions, where
+  the second agent is relative to the first;
+- ``contact_mm``: over the future frames and the first agent's hands where the ground truth has contact (the
+  hand joint within CONTACT_THRESHOLD_M of the second agent's body), ``|d̂ − d|`` with d the distance from
+  the hand to the nearest body point of the second agent (the joints and the midpoints of the links).
 
 All in mm, averaged per future frame over windows (root and relative pelvis: reported at the MPJPE
 horizons and averaged over the future frames, like MPJPE); contact averaged over the contact frames
 and hands, with the number of windows that have contact.
 
-Any two-agent dataset: the first agent plays the caregiver, the second the receiver (the dataset's role
-order), and the hands are the joints whose names end in "hand" (HHI-Assist: LeftHand, RightHand); a tree
+Any two-agent dataset, in the dataset's role order (HHI-Assist: the caregiver first, the care receiver
+second); the hands are the joints whose names end in "hand" (HHI-Assist: LeftHand, RightHand); a tree
 without such joints gets no contact figure.
 """
 
@@ -27,7 +27,7 @@ import torch
 
 from kinpred.evaluation.metrics import MM_PER_M, mpjpe_at_horizons
 
-# A caregiver hand this close (m) to the receiver's body is in contact (hands hold a surface point a few
+# A hand of the first agent this close (m) to the second's body is in contact (hands hold a surface point a few
 # centimetres from the nearest joint or link midpoint).
 CONTACT_THRESHOLD_M = 0.2
 INTERACTION_KEYS = ("root_mm", "relative_pelvis_mm", "contact_mm")
@@ -38,11 +38,11 @@ def root_errors_mm(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return torch.linalg.vector_norm(pred[..., 0, :] - target[..., 0, :], dim=-1) * MM_PER_M
 
 
-def relative_pelvis_errors_mm(pred_cg: torch.Tensor, pred_cr: torch.Tensor, cg: torch.Tensor,
-                              cr: torch.Tensor) -> torch.Tensor:
-    """(..., F) error of the receiver's pelvis relative to the caregiver's, mm; all (..., F, J, 3) meters."""
-    predicted = pred_cr[..., 0, :] - pred_cg[..., 0, :]
-    true = cr[..., 0, :] - cg[..., 0, :]
+def relative_pelvis_errors_mm(pred_first: torch.Tensor, pred_second: torch.Tensor, first: torch.Tensor,
+                              second: torch.Tensor) -> torch.Tensor:
+    """(..., F) error of the second agent's pelvis relative to the first's, mm; all (..., F, J, 3) meters."""
+    predicted = pred_second[..., 0, :] - pred_first[..., 0, :]
+    true = second[..., 0, :] - first[..., 0, :]
     return torch.linalg.vector_norm(predicted - true, dim=-1) * MM_PER_M
 
 
@@ -58,19 +58,21 @@ def hand_joints(names: Sequence[str]) -> tuple[int, ...]:
     return tuple(index for index, name in enumerate(names) if name.lower().endswith("hand"))
 
 
-def hand_body_distances(cg: torch.Tensor, cr: torch.Tensor, parents: Sequence[int],
+def hand_body_distances(first: torch.Tensor, second: torch.Tensor, parents: Sequence[int],
                         hands: Sequence[int]) -> torch.Tensor:
-    """(..., H) distance (m) from each caregiver hand to its nearest receiver body point; cg, cr (..., J, 3)."""
-    points = body_points(cr, parents)
-    return torch.cdist(cg[..., list(hands), :], points).amin(dim=-1)
+    """(..., H) distance (m) from each hand of the first agent to the nearest body point of the second;
+    first, second (..., J, 3)."""
+    points = body_points(second, parents)
+    return torch.cdist(first[..., list(hands), :], points).amin(dim=-1)
 
 
-def contact_errors_mm(pred_cg: torch.Tensor, pred_cr: torch.Tensor, cg: torch.Tensor, cr: torch.Tensor,
+def contact_errors_mm(pred_first: torch.Tensor, pred_second: torch.Tensor, first: torch.Tensor,
+                      second: torch.Tensor,
                       parents: Sequence[int], hands: Sequence[int],
                       threshold: float = CONTACT_THRESHOLD_M) -> tuple[torch.Tensor, torch.Tensor]:
     """(..., F, H) |predicted − true hand-to-body distance| in mm and the (..., F, H) contact mask of the truth."""
-    true = hand_body_distances(cg, cr, parents, hands)
-    predicted = hand_body_distances(pred_cg, pred_cr, parents, hands)
+    true = hand_body_distances(first, second, parents, hands)
+    predicted = hand_body_distances(pred_first, pred_second, parents, hands)
     return (predicted - true).abs() * MM_PER_M, true < threshold
 
 
@@ -87,16 +89,16 @@ class InteractionAccumulator:
 
     def add(self, predicted: tuple, truth: tuple, observed: int) -> None:
         """predicted: both agents' future states (B, F, ...), in role order; truth: their whole windows (B, T, ...)."""
-        pred_cg, pred_cr = (state.positions.detach().to("cpu", torch.float64) for state in predicted)
-        future = pred_cg.shape[-3]
-        cg, cr = (state.positions[:, observed:observed + future].to("cpu", torch.float64) for state in truth)
-        for role, pred, target in zip(self.roles, (pred_cg, pred_cr), (cg, cr)):
+        pred_first, pred_second = (state.positions.detach().to("cpu", torch.float64) for state in predicted)
+        future = pred_first.shape[-3]
+        first, second = (state.positions[:, observed:observed + future].to("cpu", torch.float64) for state in truth)
+        for role, pred, target in zip(self.roles, (pred_first, pred_second), (first, second)):
             self.root[role] += root_errors_mm(pred, target).sum(dim=0)
-        self.relative += relative_pelvis_errors_mm(pred_cg, pred_cr, cg, cr).sum(dim=0)
-        self.windows += pred_cg.shape[0]
+        self.relative += relative_pelvis_errors_mm(pred_first, pred_second, first, second).sum(dim=0)
+        self.windows += pred_first.shape[0]
         if not self.hands:
             return
-        errors, contact = contact_errors_mm(pred_cg, pred_cr, cg, cr, self.parents, self.hands)
+        errors, contact = contact_errors_mm(pred_first, pred_second, first, second, self.parents, self.hands)
         self.contact_sum += float(errors[contact].sum())
         self.contact_count += int(contact.sum())
         self.contact_windows += int(contact.flatten(1).any(dim=1).sum())

@@ -218,11 +218,3 @@ class PlausibilityAccumulator:
         out["model"]["ik_residual_mm"] = model["ik_residual_mm"] / model["angle_windows"] if self.fitted else None
         return out
 
-
-def window_skeleton(names: Sequence[str], parents: Sequence[int], offsets: torch.Tensor) -> Skeleton:
-    """The skeleton of evaluation windows (no channel orders stored: the HHI-Assist ZXY), with one subject's
-    offsets (J, 3); limits are anatomical only where the table fits it."""
-    from kinpred.skeleton.hhi import HHI_CHANNEL_ORDER
-
-    return Skeleton(tuple(names), tuple(parents), offsets.detach().cpu().double().numpy(),
-                    (HHI_CHANNEL_ORDER,) * len(names))

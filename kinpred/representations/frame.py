@@ -1,8 +1,8 @@
 """Rigid transforms of agent states and the canonical pair frame.
 
-The canonical frame of a window: origin on the floor (y = 0) under the caregiver's pelvis at one frame
-(the last observed one), axes turned about Y so that the caregiver's pelvis faces +z. Both agents are
-expressed in it, so their relative placement is kept while the absolute one is factored out.
+The canonical frame of a window: origin on the floor (y = 0) under the first agent's pelvis (HHI-Assist: the
+caregiver's) at one frame (the last observed one), axes turned about Y so that that pelvis faces +z. Every agent
+is expressed in it, so their relative placement is kept while the absolute one is factored out.
 """
 
 from __future__ import annotations
@@ -72,17 +72,17 @@ def heading_yaw(root_rotations: torch.Tensor) -> torch.Tensor:
     return torch.atan2(torch.where(vertical, lateral_x, forward_x), torch.where(vertical, lateral_z, forward_z))
 
 
-def canonical_transform(cg: AgentState, frame: int) -> RigidTransform:
-    """World -> canonical frame of the caregiver ``cg`` at ``frame`` (an index along T).
+def canonical_transform(anchor: AgentState, frame: int) -> RigidTransform:
+    """World -> canonical frame of the agent ``anchor`` (a window's first) at ``frame`` (an index along T).
 
-    Rotation (..., 3, 3) = Ry(-yaw of the CG pelvis); translation (..., 3) moves the floor point under the
-    CG pelvis to the origin (y is kept, so the floor stays at y = 0).
+    Rotation (..., 3, 3) = Ry(-yaw of the anchor's pelvis); translation (..., 3) moves the floor point under
+    that pelvis to the origin (y is kept, so the floor stays at y = 0).
     """
-    frames = cg.positions.shape[-3]
+    frames = anchor.positions.shape[-3]
     if not -frames <= frame < frames:
         raise KinpredError(f"canonical frame index {frame} is outside the window of {frames} frames")
-    if cg.local_rotations is None:
-        raise KinpredError("canonical frame needs the caregiver's root rotation; this state has positions only")
-    rotation = rotation_about_y(-heading_yaw(cg.local_rotations[..., frame, 0, :, :]))
-    floor_point = cg.positions[..., frame, 0, :] * cg.positions.new_tensor((1.0, 0.0, 1.0))
+    if anchor.local_rotations is None:
+        raise KinpredError("canonical frame needs the first agent's root rotation; this state has positions only")
+    rotation = rotation_about_y(-heading_yaw(anchor.local_rotations[..., frame, 0, :, :]))
+    floor_point = anchor.positions[..., frame, 0, :] * anchor.positions.new_tensor((1.0, 0.0, 1.0))
     return RigidTransform(rotation, -(rotation @ floor_point[..., None])[..., 0])

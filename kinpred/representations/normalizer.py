@@ -14,7 +14,7 @@ DEFAULT_MIN_STD = 1e-4
 class Normalizer:
     """x -> (x - mean) / std, with mean and std (A, D): one value per agent and feature.
 
-    Features that are constant on the training data (e.g. the caregiver's root x at the canonical frame)
+    Features that are constant on the training data (e.g. the first agent's root x at the canonical frame)
     get std = ``min_std`` instead of 0.
     """
 

@@ -14,7 +14,7 @@ class PairCodec:
     """Encodes windows of A agents (HHI-Assist: CG, CR) to features (..., T, A, dim) and decodes them back to
     the world frame.
 
-    The canonical frame is fixed by the first agent (the caregiver; with one agent, its own) at frame
+    The canonical frame is fixed by the first agent (HHI-Assist: the caregiver) at frame
     ``observed - 1`` (the last one a model sees), so it never uses future information.
     """
 

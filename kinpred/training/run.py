@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 
 from kinpred.choices import BASELINES
+from kinpred.data.dataset import HHI_ASSIST
 from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.skeleton.hhi import HHI_PARENTS
@@ -82,7 +83,7 @@ class Run:
     default_sampler: str = "ddim"
     default_steps: int | None = None
     device: torch.device = torch.device("cpu")
-    roles: tuple[str, ...] = ("CG", "CR")
+    roles: tuple[str, ...] = HHI_ASSIST.roles  # the roles of ``dataset``; with none, HHI-Assist's
     joint_names: tuple[str, ...] | None = None
     dataset: dict | None = None  # kinpred.data.dataset.dataset_state of the training data; None: HHI-Assist
 
@@ -172,7 +173,7 @@ def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
     state = load_run_checkpoint(run_dir / CHECKPOINT_NAME)
     config = config_from_dict(tomllib.loads(state["config_toml"]), run_dir / CHECKPOINT_NAME)
     protocol = Protocol(**state["protocol"])
-    roles = tuple(state.get("roles", ("CG", "CR")))  # checkpoints before kinpred took any data: HHI-Assist
+    roles = tuple(state.get("roles", HHI_ASSIST.roles))  # checkpoints before kinpred took any data: HHI-Assist
     codec = make_codec(config.representation.name, config.representation.projection, state["parents"],
                        protocol.observed, len(roles))
     representation = codec.representation
@@ -188,10 +189,11 @@ def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
 
 
 def baseline_run(name: str, protocol=None, parents=HHI_PARENTS, device: str | torch.device = "cpu",
-                 roles: tuple[str, ...] = ("CG", "CR")) -> Run:
+                 roles: tuple[str, ...] = HHI_ASSIST.roles) -> Run:
     """Zero-Vel or Const-Vel on the position representation, with the Run interface (no normalization:
     both baselines are affine-equivariant, so normalizing would not change their predictions); one agent
-    per role (a dataset's ``WindowSet.roles``) on the tree ``parents``."""
+    per role (a dataset's ``WindowSet.roles``) on the tree ``parents`` (by default HHI-Assist's tree and
+    roles, for callers without a dataset)."""
     from kinpred.data.protocol import Protocol
     from kinpred.models import MODEL_CONFIGS, build_model
 

@@ -76,7 +76,7 @@ def batch_masks(masks: torch.Tensor, batch: int) -> torch.Tensor:
 
 def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tuple[AgentState, ...],
                   mask: torch.Tensor, observed: int) -> dict[str, torch.Tensor]:
-    """The loss terms of one batch of windows (``states``: one per agent, e.g. (cg, cr)), and their weighted
+    """The loss terms of one batch of windows (``states``: one per agent, in role order), and their weighted
     sum under "loss".
 
     The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``); the
@@ -155,7 +155,7 @@ def _mpjpe_metric():
     return mpjpe_per_frame
 
 
-def validation_columns(roles: tuple[str, ...] = ("CG", "CR")) -> tuple[str, ...]:
+def validation_columns(roles: tuple[str, ...]) -> tuple[str, ...]:
     """The log columns :func:`validate` fills, for agents of ``roles``."""
     mpjpe = tuple(f"val_mpjpe_{role.lower()}_mm" for role in roles) if _mpjpe_metric() is not None else ()
     return ("val_loss", *mpjpe)
