@@ -38,7 +38,7 @@ _FIELDS = ("root_translation", "local_rotations", "positions", "offsets")
 
 
 def read_agent_arrays(path: Path, take, protocol: Protocol,
-                      description: DatasetDescription = HHI_ASSIST) -> dict[str, np.ndarray]:
+                      description: DatasetDescription) -> dict[str, np.ndarray]:
     """One agent's file of a take at the protocol rate, float32 (``parents`` and ``names`` of the tree too).
 
     The motion is read in the description's unit, re-rooted at its pelvis, turned to Y up, resampled from
@@ -87,7 +87,7 @@ def loaded_skeleton(path: Path, description: DatasetDescription, names: tuple[st
 
 
 def read_take_arrays(root: Path, take, protocol: Protocol,
-                     description: DatasetDescription = HHI_ASSIST) -> dict[str, np.ndarray]:
+                     description: DatasetDescription) -> dict[str, np.ndarray]:
     """Every agent of a take at the protocol rate: ``<role>_<field>`` for each role (lower case, e.g. cg, cr)
     and field of :func:`read_agent_arrays`, plus ``parents`` and ``names`` (one tree per dataset)."""
     arrays: dict[str, np.ndarray] = {}
@@ -102,7 +102,7 @@ def read_take_arrays(root: Path, take, protocol: Protocol,
 
 
 def _cached_take_arrays(root: Path, take, protocol: Protocol, cache: TakeCache,
-                        description: DatasetDescription = HHI_ASSIST) -> dict[str, np.ndarray]:
+                        description: DatasetDescription) -> dict[str, np.ndarray]:
     if description.skeleton is not None:
         (files, described), read = cache_parameters(root, take, description), read_position_take_arrays
     else:
