@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from kinpred.data.dataset import HHI_ASSIST
 from kinpred.evaluation import paper
 from kinpred.evaluation.metrics import HORIZONS_MS
 from kinpred.evaluation.plausibility import CONTACT_HEIGHT_M
@@ -29,7 +30,7 @@ class DataSource:
     """What the rows were measured on: the dataset's name, whether it has HHI-Assist's layout (the built-in
     description: the paper's figures apply to its agents) and whether ``kinpred synth`` generated it."""
 
-    name: str = "HHI-Assist"
+    name: str = HHI_ASSIST.name
     hhi_assist: bool = True
     synthetic: bool = True
 
