@@ -112,6 +112,8 @@ def test_bandai_index_inspect_train_evaluate_export(bandai, tmp_path, capsys):
     assert list(row["mpjpe_mm"]) == ["person"]
     assert 1.0 < row["mpjpe_mm"]["person"]["avg"] < 1000.0  # plausible millimeters, not meters or 100x
     assert row["link_length_mm"]["person"]["mean_abs"] < 0.01  # an angle model keeps the links
+    code, out, _ = run_cli(capsys, "bench", "sample", "--run", run, "--steps", "2", "--threads", "1", "--json")
+    assert code == 0 and json.loads(out)["latency_ms"]["ddim-2"] > 0.0  # one person: the run's agents, not a pair
     take = sorted(load_description(bandai / "dataset.toml").splits.test)[0]  # files in the root: group = take
     code, out, _ = run_cli(capsys, "export", "--run", run, "--data", bandai, "--take", take, "--out", tmp_path / "x")
     assert code == 0

@@ -59,9 +59,9 @@ def register_bench(bench) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON (key windows_per_s)")
     parser.set_defaults(func=run_bench_train)
 
-    parser = bench.add_parser("sample", help="batch-1 latency of one pair prediction: the config's own sampling "
-                                             "([sample]: sampler, steps, samples, aggregate; key 'configured'), "
-                                             "DDPM-50, DDIM-10, DDIM-5")
+    parser = bench.add_parser("sample", help="batch-1 latency of one prediction of every agent: the config's "
+                                             "own sampling ([sample]: sampler, steps, samples, aggregate; key "
+                                             "'configured'), DDPM-50, DDIM-10, DDIM-5")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--config", type=Path, help="time a freshly initialized model of this config")
     source.add_argument("--run", type=Path, help="time a trained run")

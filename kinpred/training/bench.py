@@ -61,9 +61,9 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
     run = untrained_run(config, device)
     generator = torch.Generator().manual_seed(seed)
     frames = config.data.observed + config.data.future
-    cg, cr = (random_states(batch_size, frames, generator).to(device) for _ in range(2))
+    states = tuple(random_states(batch_size, frames, generator).to(device) for _ in run.roles)
     with torch.no_grad():
-        normalizer = Normalizer.fit(run.codec.encode(cg, cr)[0], min_std=run.codec.representation.feature_floor)
+        normalizer = Normalizer.fit(run.codec.encode(*states)[0], min_std=run.codec.representation.feature_floor)
     masks = window_masks(frames, config.data.observed,
                          config.data.delay_frames if config.data.delayed else None).to(device)
     mask = batch_masks(masks, batch_size)
@@ -72,7 +72,7 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
                                   weight_decay=config.train.weight_decay)
 
     def update() -> None:
-        losses = window_losses(step_module, run.codec, normalizer, config.losses, (cg, cr), mask,
+        losses = window_losses(step_module, run.codec, normalizer, config.losses, states, mask,
                                config.data.observed)
         optimizer_update(losses["loss"], run.model, optimizer, config.train.grad_clip, DistContext())
 
@@ -93,13 +93,14 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
 def bench_sample(run: Run, device: torch.device, samplers=DEFAULT_SAMPLERS, samples: int = 1,
                  aggregate: str = "mean", configured: bool = False, min_repeats: int = 3,
                  min_seconds: float = 1.0, seed: int = 0) -> dict:
-    """Batch-1 latency (ms, median of repeats) of ``Run.predict`` for one pair: encode, normalize, sample,
-    aggregate, decode. Each (sampler, steps) runs once to warm up, then at least ``min_repeats`` times and
-    for at least ``min_seconds``. Deterministic models are timed once, under the key "direct".
+    """Batch-1 latency (ms, median of repeats) of ``Run.predict`` for one window of every agent (random, on the
+    run's tree): encode, normalize, sample, aggregate, decode. Each (sampler, steps) runs once to warm up, then
+    at least ``min_repeats`` times and for at least ``min_seconds``. Deterministic models are timed once, under the key "direct".
     configured: also time the run's own sampler and steps (its config's [sample]), key "configured"."""
     generator = torch.Generator().manual_seed(seed)
     frames = run.protocol.observed + run.protocol.future
-    cg, cr = (random_states(1, frames, generator).to(device) for _ in range(2))
+    parents = run.codec.representation.parents  # a loaded run's own tree and agents, e.g. a one-person dataset's
+    states = tuple(random_states(1, frames, generator, parents).to(device) for _ in run.roles)
     own = (("configured", run.default_sampler, run.default_steps),) if configured else ()
     settings = own + tuple((f"{sampler}-{steps}", sampler, steps) for sampler, steps in samplers)
     if not run.model.is_stochastic:
@@ -107,7 +108,7 @@ def bench_sample(run: Run, device: torch.device, samplers=DEFAULT_SAMPLERS, samp
     latency = {}
     for key, sampler, steps in settings:
         def predict() -> None:
-            run.predict(cg, cr, samples=samples, steps=steps, sampler=sampler, aggregate=aggregate)
+            run.predict(*states, samples=samples, steps=steps, sampler=sampler, aggregate=aggregate)
 
         predict()
         seconds: list[float] = []
