@@ -37,18 +37,17 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def observed_window(paths: list[Path], at: float, protocol, description=None) -> tuple[list, list, float]:
+def observed_window(paths: list[Path], at: float, protocol, description) -> tuple[list, list, float]:
     """(one window (1, O + F, ...) per file, their skeletons as read, the start time): the O frames at the
     protocol rate before ``at``, then the last of them held for the F future frames (never read by the
-    model). The files are read as ``description`` says (kinpred.data.dataset; default HHI-Assist)."""
+    model). The files are read as ``description`` (kinpred.data.dataset, the run's) says."""
     import torch
 
-    from kinpred.data.dataset import HHI_ASSIST, DatasetTake
+    from kinpred.data.dataset import DatasetTake
     from kinpred.data.windows import loaded_skeleton, read_agent_arrays
     from kinpred.skeleton.bvh import read_bvh_header
     from kinpred.skeleton.skeleton import AgentState
 
-    description = HHI_ASSIST if description is None else description
     headers = [read_bvh_header(path, description.unit) for path in paths]
     if len({header[2] for header in headers}) > 1:
         raise KinpredError("the files have different frame rates ("
