@@ -326,3 +326,25 @@ def test_eps_prediction_estimate_is_not_amplified_at_high_t(monkeypatch):
     monkeypatch.setattr(torch, "randint", lambda low, high, size, **kw: torch.full(size, high - 1))
     error = (model.training_step(window, mask).estimate - window)[:, O:].abs()
     assert 1e-3 < error.max() < 10.0
+
+
+def test_a_partner_seen_longer_adds_nothing_to_the_residual_the_diffusion_models():
+    """Under delayed coupling the partner's extra observed frames are copied, not predicted: the residual's
+    running RMS must count only unobserved entries. The mean path is trained on unobserved entries only, so
+    its output on the partner's extra frames is arbitrary (here: random weights) and must not leak in."""
+    torch.manual_seed(0)
+    window = torch.randn(4, T, A, D)
+    mask = delayed_masks(T, O, 3)[:1].expand(4, T, A)   # agent 0 predicted, agent 1 seen 3 frames longer
+    config = IDDConfig.fast(mean_path_blocks=2, mean_prior="const_vel", prior_velocity_decay=0.85,
+                            **{**TINY, "dct_coefficients": 4})
+    model = build_model("idd", config, D, SLICES, O, F).train()
+    torch.nn.init.normal_(model.mean_path.fc_out.weight, std=0.5)
+    with torch.no_grad():
+        base = model._prepare(window, mask)[2]
+    error = (window - base)[:, O:] ** 2                                  # (4, F, A, D)
+    unobserved = (~mask[:, O:])[..., None].to(error.dtype)
+    count = unobserved.sum(0)
+    expected = torch.where(count > 0, (0.99 + 0.01 * (error * unobserved).sum(0) / count.clamp_min(1)).sqrt(), 1.0)
+    model.training_step(window, mask)
+    torch.testing.assert_close(model.residual_rms, expected)
+    assert torch.all(model.residual_rms[:3, 1] == 1.0)   # the partner's extra frames: never unobserved, kept

@@ -370,11 +370,6 @@ class IDD(Predictor):
     def _dct(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("lt,btad->blad", self.dct, self._span(x))
 
-    def _residual_dct(self, residual: torch.Tensor) -> torch.Tensor:
-        """The diffusion's x_0 (B, L, A, D) of a residual to the base (B, T, A, D)."""
-        if self.mean_path is None:
-            return self._dct(residual)
-        return torch.einsum("lt,btad->blad", self.dct, residual[:, self.observed:] / self.residual_rms)
 
     def _denoise(self, x_t, t, encoded, observed_mask) -> tuple[torch.Tensor, torch.Tensor]:
         """(ε̂, x̂_0) at step t (B,), whichever of the two the network predicts."""
@@ -421,11 +416,20 @@ class IDD(Predictor):
         n = self.config.diffusion_windows or window.shape[0]
         window, observed_mask, condition, side_mask, base = (
             None if x is None else x[:n] for x in (window, observed_mask, condition, side_mask, base))
-        if self.mean_path is not None and self.training:
-            with torch.no_grad():
-                square = ((window - base)[:, self.observed:] ** 2).mean(dim=0)
-                self.residual_rms = (0.99 * self.residual_rms ** 2 + 0.01 * square).sqrt().clamp_min(1e-3)
-        x0 = window if base is None else self._residual_dct(window - base.detach())
+        if self.mean_path is None:
+            x0 = window if base is None else self._dct(window - base.detach())
+        else:
+            # observed entries (a partner seen longer under delayed coupling) are copied, not predicted: their
+            # residual is 0, so that neither the RMS nor the denoiser spends itself on them
+            unobserved = (~observed_mask)[:, self.observed:, :, None].to(window.dtype)
+            residual = (window - base.detach())[:, self.observed:] * unobserved
+            if self.training:
+                with torch.no_grad():   # entries observed in every window of the batch keep their RMS
+                    count = unobserved.sum(dim=0)
+                    square = (residual ** 2).sum(dim=0) / count.clamp_min(1)
+                    updated = (0.99 * self.residual_rms ** 2 + 0.01 * square).sqrt().clamp_min(1e-3)
+                    self.residual_rms = torch.where(count > 0, updated, self.residual_rms)
+            x0 = torch.einsum("lt,btad->blad", self.dct, residual / self.residual_rms)
         with torch.no_grad():
             self.x0_bound = torch.maximum(self.x0_bound, x0.abs().amax(dim=0))
         t = torch.randint(0, self.schedule.steps, (window.shape[0],), device=window.device)
