@@ -91,8 +91,8 @@ class Plan:
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
-               "epochs": int, "max_train_windows": int, "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
-               "entries": list}
+               "epochs": int, "max_train_windows": int, "max_val_windows": int, "animate": str, "protocol": dict,
+               "defaults": dict, "sweep": dict, "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
 
@@ -259,7 +259,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
              progress: bool = True) -> PlanResults:
     """Train or reuse every run of ``plan``, evaluate every entry, write ``<out>/results.json``."""
     from kinpred.data import load_windows
-    from kinpred.training.checkpoint import training_budget
+    from kinpred.training.trainer import training_budget
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -361,7 +361,8 @@ def render_report(rows: Sequence[dict], title: str, description: str = "", image
     if oracle:
         parts.append("## Best of N (oracle)\n\nThe sample closest to the ground truth, chosen per window and "
                      "agent with hindsight: a figure for comparison with papers that report it, not one a robot "
-                     "can reach.\n\n" + _mpjpe_table([(row, None) for row in oracle], _HORIZON_KEYS, report_roles(rows), source))
+                     "can reach.\n\n"
+                     + _mpjpe_table([(row, None) for row in oracle], _HORIZON_KEYS, report_roles(rows), source))
     if images:
         parts.append(f"## Plots ({source.note})\n\n" + "\n\n".join(
             f"**{caption}**\n\n![{caption}]({path})" for caption, path in images.items()))

@@ -370,7 +370,6 @@ class IDD(Predictor):
     def _dct(self, x: torch.Tensor) -> torch.Tensor:
         return torch.einsum("lt,btad->blad", self.dct, self._span(x))
 
-
     def _denoise(self, x_t, t, encoded, observed_mask) -> tuple[torch.Tensor, torch.Tensor]:
         """(ε̂, x̂_0) at step t (B,), whichever of the two the network predicts."""
         noisy = x_t * (~observed_mask)[..., None] if self.config.time_basis == "frames" else x_t

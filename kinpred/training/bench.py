@@ -95,7 +95,8 @@ def bench_sample(run: Run, device: torch.device, samplers=DEFAULT_SAMPLERS, samp
                  min_seconds: float = 1.0, seed: int = 0) -> dict:
     """Batch-1 latency (ms, median of repeats) of ``Run.predict`` for one window of every agent (random, on the
     run's tree): encode, normalize, sample, aggregate, decode. Each (sampler, steps) runs once to warm up, then
-    at least ``min_repeats`` times and for at least ``min_seconds``. Deterministic models are timed once, under the key "direct".
+    at least ``min_repeats`` times and for at least ``min_seconds``. Deterministic models are timed once, under
+    the key "direct".
     configured: also time the run's own sampler and steps (its config's [sample]), key "configured"."""
     generator = torch.Generator().manual_seed(seed)
     frames = run.protocol.observed + run.protocol.future

@@ -186,17 +186,6 @@ def restore_log(path: str | Path, rows: list[dict]) -> None:
     fsync_directory(path.parent)
 
 
-def training_budget(run_dir: str | Path) -> dict:
-    """{"updates", "seconds"} a run's training took, from its log (seconds: the epochs' training time, None
-    for logs written before it was recorded)."""
-    rows = read_log(Path(run_dir) / "log.csv", epochs=10 ** 9)
-    if not rows:
-        return {"updates": 0, "seconds": None}
-    seconds = [row.get("epoch_s") for row in rows]
-    return {"updates": int(rows[-1]["step"]),
-            "seconds": None if any(not value for value in seconds) else sum(float(value) for value in seconds)}
-
-
 def read_log(path: str | Path, epochs: int) -> list[dict]:
     """The rows of the CSV log ``path`` up to epoch ``epochs`` (for checkpoints of format 1, which hold none)."""
     path = Path(path)

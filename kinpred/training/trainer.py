@@ -68,6 +68,17 @@ def evenly_spaced(count: int, limit: int | None) -> torch.Tensor:
     return torch.linspace(0, count - 1, limit).round().long().unique()
 
 
+def training_budget(run_dir: str | Path) -> dict:
+    """{"updates", "seconds"} a run's training took, from its log (seconds: the epochs' training time, None
+    for logs written before it was recorded)."""
+    rows = read_log(Path(run_dir) / LOG_NAME, epochs=10 ** 9)
+    if not rows:
+        return {"updates": 0, "seconds": None}
+    seconds = [row.get("epoch_s") for row in rows]
+    return {"updates": int(rows[-1]["step"]),
+            "seconds": None if any(not value for value in seconds) else sum(float(value) for value in seconds)}
+
+
 def batch_masks(masks: torch.Tensor, batch: int) -> torch.Tensor:
     """(B, T, A) masks for a batch: window i gets mask i mod M of masks (M, T, A) (delayed coupling
     trains every target agent's mask equally often)."""
