@@ -348,3 +348,22 @@ def test_a_partner_seen_longer_adds_nothing_to_the_residual_the_diffusion_models
     model.training_step(window, mask)
     torch.testing.assert_close(model.residual_rms, expected)
     assert torch.all(model.residual_rms[:3, 1] == 1.0)   # the partner's extra frames: never unobserved, kept
+
+
+def test_the_mean_paths_prior_runs_from_the_frames_every_agent_is_observed():
+    """Under delayed coupling the Const-Vel prior of every agent extrapolates from the last frame all agents
+    are observed (the partner's extra frames reach the mean path as input, not as a moved reference). The
+    partner moves +1 per frame, then +3 from frame O + 1: its prior (the network ablated) keeps +1 from O − 1."""
+    delay = 3
+    window = torch.zeros(1, T, A, D)
+    step = torch.ones(T)
+    step[O + 1:] = 3.0
+    window[0, :, 1, :] = torch.cumsum(step, 0)[:, None] - 1.0          # partner: frame t at t (t ≤ O), then + 3
+    mask = delayed_masks(T, O, delay)[:1]                              # agent 0 predicted, agent 1 seen longer
+    config = IDDConfig.fast(mean_path_blocks=2, mean_prior="const_vel", **{**TINY, "dct_coefficients": 4})
+    model = build_model("idd", config, D, SLICES, O, F).eval()
+    with network_ablated(model):
+        prior = model.predict(window, mask, samples=1, steps=2)[0, 0, :, 1, 0]
+    expected = window[0, :, 1, 0].clone()
+    expected[O + delay:] = torch.arange(O + delay, T, dtype=expected.dtype)  # +1 per frame on from frame O − 1
+    torch.testing.assert_close(prior, expected)

@@ -62,7 +62,8 @@ class IDDConfig:
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
-    the Const-Vel extrapolation of each agent's last two observed frames ("const_vel").
+    the Const-Vel extrapolation of the last two frames ("const_vel"), both from the frames every agent is
+    observed (under delayed coupling the partner's extra frames are the mean path's input only).
     prior_velocity_decay (const_vel): the Const-Vel prior's velocity fades by this factor per frame (1 = none;
     kinpred.models.baselines.constant_velocity), so the prior is right in the first frames without running away
     over a second.
@@ -362,8 +363,12 @@ class IDD(Predictor):
         side_mask = torch.einsum("lt,bta->bla", self.dct, self._span(mask))
         if self.mean_path is None:
             return self._dct(held), side_mask, held
-        prior = (held if self.config.mean_prior == "held"
-                 else constant_velocity(window, observed_mask, self.config.prior_velocity_decay))
+        # The prior runs from the frames every agent is observed (the plain mask: each agent's own); a partner's
+        # extra frames (delayed coupling) reach the mean path only as input. So one near-linear map serves every
+        # mask: more observations add to its input, the reference its output is added to does not move.
+        common = observed_mask.all(dim=-1, keepdim=True).expand_as(observed_mask)
+        prior = (hold_last_observed(window, common) if self.config.mean_prior == "held"
+                 else constant_velocity(window, common, self.config.prior_velocity_decay))
         base = prior if self.ablate_network else prior + self.mean_path(held, observed_mask)
         return self._dct((base - held).detach()), side_mask, base
 
