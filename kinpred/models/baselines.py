@@ -66,6 +66,6 @@ def constant_velocity(window: torch.Tensor, observed_mask: torch.Tensor, decay: 
     frames = torch.arange(window.shape[1], device=window.device).view(1, -1, 1)
     elapsed = (frames - last).to(window.dtype)[..., None]
     if decay < 1.0:
-        elapsed = decay * (1.0 - decay ** elapsed.clamp_min(0.0)) / (1.0 - decay)
+        elapsed = decay * (1.0 - decay ** elapsed) / (1.0 - decay)
     held = gather_frames(window, last)
     return held + elapsed * (held - gather_frames(window, previous))
