@@ -95,11 +95,10 @@ class _AgentAccumulator:
         self.trace = _Moments(window * len(self.trace_links))
 
     def add(self, predicted: AgentState, truth: AgentState, observed: int, parents: Sequence[int],
-            in_trace: torch.Tensor, scored: torch.Tensor | None = None) -> None:
+            in_trace: torch.Tensor, scored: torch.Tensor) -> None:
         """predicted: the future (B, F, J, 3); truth: the whole window (B, T, J, 3); in_trace: (B,) bool;
-        scored: the positions (B, T, J, 3) the MPJPE is against (default the truth's)."""
+        scored: the positions (B, T, J, 3) the MPJPE is against (the truth's, or the recorded ones)."""
         future = predicted.positions.shape[-3]
-        scored = truth.positions if scored is None else scored
         target = scored[:, observed:observed + future].to(predicted.positions.device)
         self.errors.add(pose_errors_mm(predicted.positions, target))
         predicted_lengths = link_lengths(predicted.positions, parents)            # (B, F, L)
