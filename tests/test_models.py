@@ -153,6 +153,28 @@ def test_tcd_ignores_the_partner_and_idd_does_not(time_basis):
     assert (_cg_prediction(idd, window, mask) - _cg_prediction(idd, changed, mask)).abs().max() > 1e-4
 
 
+def test_a_wide_tcd_has_the_hidden_width_of_idd_and_still_ignores_the_partner():
+    """mean_path_width = A gives TCD's mean path IDD's hidden features (A·D), counted by hand: fc_in
+    (D + 1) → A·D, each block a T × T temporal FC and a LayerNorm over A·D, fc_out A·D → D."""
+    blocks, width = 2, A
+    tcd = IDDConfig.fast(interaction=False, mean_path_blocks=blocks, mean_path_width=width, **TINY)
+    mean_path = build_model("idd", tcd, D, SLICES, O, F).mean_path
+    hidden = width * D
+    by_hand = ((D + 1) * hidden + hidden) + blocks * (T * T + T + 2 * hidden) + (hidden * D + D)
+    assert sum(p.numel() for p in mean_path.parameters()) == by_hand
+    idd = build_model("idd", IDDConfig.fast(mean_path_blocks=blocks, **TINY), D, SLICES, O, F).mean_path
+    assert idd.fc_in.out_features == mean_path.fc_in.out_features == A * D
+    window = torch.randn(2, T, A, D, generator=torch.Generator().manual_seed(2))
+    changed = window.clone()
+    changed[:, :O, 1] += 1.0
+    torch.testing.assert_close(_cg_prediction(tcd, window, plain(2)), _cg_prediction(tcd, changed, plain(2)))
+
+
+def test_mean_path_width_below_one_is_refused():
+    with pytest.raises(KinpredError, match="mean_path_width"):
+        build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0, **TINY), D, SLICES, O, F)
+
+
 def _train(model, window, mask, loss_names, steps, lr, reported=None):
     """Adam on the sum of ``loss_names``; returns the sum of ``reported`` (default: the same) before and after."""
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)

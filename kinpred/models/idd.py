@@ -59,6 +59,8 @@ class IDDConfig:
     network learns E[x_0 | condition] slowly: at a CPU budget, its x̂_0 from pure noise was no better than 0).
     Its gradient comes from its own loss only (it is detached in x̂_0).
     mean_path_blocks: siMLPe blocks of the mean path (0 = none; time_basis "future" needs one).
+    mean_path_width: the mean path's hidden features per feature it predicts (kinpred.models.mean_path); TCD
+    with 2 has a two-agent IDD's hidden width.
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
@@ -88,6 +90,7 @@ class IDDConfig:
     condition_skip: bool = False
     dropout: float = 0.1
     mean_path_blocks: int = 0
+    mean_path_width: int = 1
     clip_x0: str = "range"
     diffusion_windows: int = 0
     mean_prior: str = "held"
@@ -112,6 +115,8 @@ class IDDConfig:
             raise KinpredError("idd: time_basis = 'future' and mean_path_blocks > 0 go together")
         if self.mean_path_blocks < 0:
             raise KinpredError(f"idd: mean_path_blocks must be >= 0, got {self.mean_path_blocks}")
+        if self.mean_path_width < 1:
+            raise KinpredError(f"idd: mean_path_width must be >= 1, got {self.mean_path_width}")
         if self.condition_skip and self.time_basis == "future":
             raise KinpredError("idd: condition_skip and the mean path exclude each other")
         if self.diffusion_windows < 0 or (self.diffusion_windows and not self.mean_path_blocks):
@@ -338,7 +343,8 @@ class IDD(Predictor):
             self.register_buffer("dct", dct_matrix(span, positions), persistent=False)  # (L, span)
         self.mean_path = None
         if config.mean_path_blocks:
-            self.mean_path = MeanPath(dim, frames, agents, config.mean_path_blocks, config.interaction)
+            self.mean_path = MeanPath(dim, frames, agents, config.mean_path_blocks, config.interaction,
+                                      config.mean_path_width)
             self.register_buffer("tokens", token_matrix(token_slices, dim), persistent=False)  # (D, K)
         self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
         # largest |x_0| per entry of the diffusion space seen in training: the sampler may clip x̂_0 to it

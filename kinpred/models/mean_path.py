@@ -6,7 +6,9 @@ On the held window (every unobserved frame = the agent's last observed one; B, T
     → spatial FC → inverse DCT → added to a prior: the held window (siMLPe's residual) or Const-Vel
 
 With interaction, the spatial axis holds both agents' features (A·D + A), so each agent's forecast sees its
-partner; without (TCD) the agents are folded into the batch. It is fitted by siMLPe's published losses
+partner; without (TCD) the agents are folded into the batch. ``width`` multiplies the hidden features (the
+spatial FCs' output, what the blocks normalize over): TCD with width A has the hidden width of IDD over A
+agents, the control that separates seeing the partner from having more hidden features. It is fitted by siMLPe's published losses
 (``per_token_l2``: the mean per-joint L2 distance, and its velocity twin), and IDD's diffusion then models
 only what the mean misses. Any mask is supported (delayed coupling included): the mask is an input.
 """
@@ -24,15 +26,15 @@ class MeanPath(nn.Module):
     """The correction (B, T, A, D) to a prior (the held window, or Const-Vel) from the held window
     (B, T, A, D) and the mask (B, T, A); zero at first."""
 
-    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True):
+    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True, width: int = 1):
         super().__init__()
         self.interaction = interaction
-        width = (agents if interaction else 1) * (dim + 1)
-        features = (agents if interaction else 1) * dim
+        seen = agents if interaction else 1
+        features, hidden = seen * dim, width * seen * dim
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
-        self.fc_in = nn.Linear(width, features)
-        self.blocks = nn.Sequential(*(MLPBlock(features, frames) for _ in range(blocks)))
-        self.fc_out = nn.Linear(features, features)
+        self.fc_in = nn.Linear(seen * (dim + 1), hidden)
+        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames) for _ in range(blocks)))
+        self.fc_out = nn.Linear(hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
         nn.init.zeros_(self.fc_out.bias)
 
