@@ -170,6 +170,29 @@ def test_a_wide_tcd_has_the_hidden_width_of_idd_and_still_ignores_the_partner():
     torch.testing.assert_close(_cg_prediction(tcd, window, plain(2)), _cg_prediction(tcd, changed, plain(2)))
 
 
+def test_a_gated_mean_path_tells_an_observed_frame_from_a_held_copy():
+    """With mean_path_gated, fc_in sees x·m and x·(1 − m) in separate channels: weights that read only the held
+    channel ignore a change of an observed entry and follow a change of a held one (the ungated input, x and m,
+    cannot separate them: both changes reach the same channel)."""
+    from kinpred.models.mean_path import MeanPath
+
+    path = MeanPath(D, T, A, blocks=0, gated=True)
+    with torch.no_grad():
+        path.fc_in.weight.zero_()
+        for agent in range(A):                       # hidden feature k of agent a = its held channel k
+            first = agent * (2 * D + 1) + D
+            path.fc_in.weight[agent * D:(agent + 1) * D, first:first + D] = torch.eye(D)
+        path.fc_out.weight.copy_(torch.eye(A * D))
+    held = torch.randn(1, T, A, D, generator=torch.Generator().manual_seed(5))
+    mask = plain(1)
+    base = path(held, mask)
+    observed, unobserved = held.clone(), held.clone()
+    observed[0, O - 1, 0] += 1.0
+    unobserved[0, O, 0] += 1.0
+    torch.testing.assert_close(path(observed, mask), base)
+    assert (path(unobserved, mask) - base).abs().max() > 0.1
+
+
 def test_mean_path_width_below_one_is_refused():
     with pytest.raises(KinpredError, match="mean_path_width"):
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0, **TINY), D, SLICES, O, F)

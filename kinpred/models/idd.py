@@ -60,7 +60,8 @@ class IDDConfig:
     Its gradient comes from its own loss only (it is detached in x̂_0).
     mean_path_blocks: siMLPe blocks of the mean path (0 = none; time_basis "future" needs one).
     mean_path_width: the mean path's hidden features per feature it predicts (kinpred.models.mean_path); TCD
-    with 2 has a two-agent IDD's hidden width.
+    with 2 has a two-agent IDD's hidden width. mean_path_gated: its input holds observed values and held copies
+    in separate channels (for delayed coupling, where a frame is observed for one agent and held for the other).
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
@@ -91,6 +92,7 @@ class IDDConfig:
     dropout: float = 0.1
     mean_path_blocks: int = 0
     mean_path_width: int = 1
+    mean_path_gated: bool = False
     clip_x0: str = "range"
     diffusion_windows: int = 0
     mean_prior: str = "held"
@@ -344,7 +346,7 @@ class IDD(Predictor):
         self.mean_path = None
         if config.mean_path_blocks:
             self.mean_path = MeanPath(dim, frames, agents, config.mean_path_blocks, config.interaction,
-                                      config.mean_path_width)
+                                      config.mean_path_width, config.mean_path_gated)
             self.register_buffer("tokens", token_matrix(token_slices, dim), persistent=False)  # (D, K)
         self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
         # largest |x_0| per entry of the diffusion space seen in training: the sampler may clip x̂_0 to it

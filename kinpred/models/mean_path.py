@@ -8,7 +8,9 @@ On the held window (every unobserved frame = the agent's last observed one; B, T
 With interaction, the spatial axis holds both agents' features (A·D + A), so each agent's forecast sees its
 partner; without (TCD) the agents are folded into the batch. ``width`` multiplies the hidden features (the
 spatial FCs' output, what the blocks normalize over): TCD with width A has the hidden width of IDD over A
-agents, the control that separates seeing the partner from having more hidden features. It is fitted by siMLPe's published losses
+agents, the control that separates seeing the partner from having more hidden features. With ``gated``, the
+input holds an entry's observed value and its held copy in separate channels (x·m, x·(1 − m), m), so the
+near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds. It is fitted by siMLPe's published losses
 (``per_token_l2``: the mean per-joint L2 distance, and its velocity twin), and IDD's diffusion then models
 only what the mean misses. Any mask is supported (delayed coupling included): the mask is an input.
 """
@@ -26,13 +28,14 @@ class MeanPath(nn.Module):
     """The correction (B, T, A, D) to a prior (the held window, or Const-Vel) from the held window
     (B, T, A, D) and the mask (B, T, A); zero at first."""
 
-    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True, width: int = 1):
+    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True, width: int = 1,
+                 gated: bool = False):
         super().__init__()
-        self.interaction = interaction
+        self.interaction, self.gated = interaction, gated
         seen = agents if interaction else 1
         features, hidden = seen * dim, width * seen * dim
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
-        self.fc_in = nn.Linear(seen * (dim + 1), hidden)
+        self.fc_in = nn.Linear(seen * ((2 if gated else 1) * dim + 1), hidden)
         self.blocks = nn.Sequential(*(MLPBlock(hidden, frames) for _ in range(blocks)))
         self.fc_out = nn.Linear(hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
@@ -40,9 +43,10 @@ class MeanPath(nn.Module):
 
     def forward(self, held: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         b, t, a, d = held.shape
-        x = torch.cat([held, mask[..., None].to(held.dtype)], dim=-1)       # (B, T, A, D + 1)
+        m = mask[..., None].to(held.dtype)
+        x = torch.cat([held * m, held * (1 - m), m] if self.gated else [held, m], dim=-1)   # (B, T, A, C)
         if not self.interaction:                                              # TCD: one agent per sequence
-            x = x.transpose(1, 2).reshape(b * a, t, 1, d + 1)
+            x = x.transpose(1, 2).reshape(b * a, t, 1, x.shape[-1])
         x = self.fc_in(self.dct @ x.flatten(2)).transpose(1, 2)              # (B', S, T)
         x = self.dct.T @ self.fc_out(self.blocks(x).transpose(1, 2))         # (B', T, S)
         if not self.interaction:
