@@ -14,7 +14,7 @@ from kinpred.data.manifest import TASKS, Take
 from kinpred.data.protocol import Protocol, official_window_count
 from kinpred.data.splits import SPLIT_NAMES, split_takes, unassigned_takes
 from kinpred.data.keypoint_dataset import fit_report, fitted_skeleton
-from kinpred.data.windows import load_take_arrays, loaded_skeleton, take_segments
+from kinpred.data.windows import load_take_arrays, loaded_skeleton, take_length, take_segments
 from kinpred.skeleton.skeleton import rest_size_m
 
 
@@ -32,8 +32,8 @@ def _position_takes(root: Path, takes: list, protocol: Protocol, description) ->
     reports = {}
     for take in tqdm(takes, desc="fitting takes", unit="take"):
         arrays = load_take_arrays(root, take, protocol)
-        length = len(arrays[f"{description.roles[0].lower()}_positions"])
-        reports[take.name] = {**fit_report(arrays), "runs": take_segments(arrays, length),
+        runs = take_segments(arrays, take_length(arrays, description.roles))
+        reports[take.name] = {**fit_report(arrays), "runs": runs,
                               "offsets": arrays[f"{description.roles[0].lower()}_offsets"]}
     return reports
 

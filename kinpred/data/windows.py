@@ -117,6 +117,11 @@ def _cached_take_arrays(root: Path, take, protocol: Protocol, cache: TakeCache,
     return arrays
 
 
+def take_length(arrays: dict[str, np.ndarray], roles: tuple[str, ...]) -> int:
+    """The frames of a take's cached arrays (its first agent's positions, (F, J, 3))."""
+    return len(arrays[f"{roles[0].lower()}_positions"])
+
+
 def take_segments(arrays: dict[str, np.ndarray], length: int) -> list[tuple[int, int]]:
     """The [start, stop) runs of a take's frames that windows may span: a position take's kept runs, else
     all ``length`` frames."""
@@ -250,7 +255,7 @@ def _take_layout(root: Path, takes: list, protocol: Protocol, cache: TakeCache, 
     lengths, segments = [], []
     for take in tqdm(takes, desc=f"fitting {split} takes", unit="take", disable=not progress):
         arrays = _cached_take_arrays(root, take, protocol, cache, description)
-        lengths.append(len(arrays[f"{description.roles[0].lower()}_positions"]))
+        lengths.append(take_length(arrays, description.roles))
         segments.append(take_segments(arrays, lengths[-1]))
     return lengths, segments
 
