@@ -10,9 +10,10 @@ partner; without (TCD) the agents are folded into the batch. ``width`` multiplie
 spatial FCs' output, what the blocks normalize over): TCD with width A has the hidden width of IDD over A
 agents, the control that separates seeing the partner from having more hidden features. With ``gated``, the
 input holds an entry's observed value and its held copy in separate channels (x·m, x·(1 − m), m), so the
-near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds. It is fitted by siMLPe's published losses
-(``per_token_l2``: the mean per-joint L2 distance, and its velocity twin), and IDD's diffusion then models
-only what the mean misses. Any mask is supported (delayed coupling included): the mask is an input.
+near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds.
+It is fitted by siMLPe's published losses (``per_token_l2``: the mean per-joint L2 distance, and its velocity
+twin), and IDD's diffusion then models only what the mean misses. Any mask is supported (delayed coupling
+included): the mask is an input.
 """
 
 from __future__ import annotations
