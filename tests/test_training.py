@@ -73,9 +73,10 @@ def _kill_after_first_checkpoint(monkeypatch):
     monkeypatch.setattr(trainer, "save_checkpoint", save_then_die)
 
 
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch):
+@pytest.mark.parametrize("ema_decay", [0.0, 0.9])
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch, ema_decay):
     windows = smooth_windows()
-    config = tiny_config()
+    config = tiny_config(ema_decay=ema_decay)
     straight = train_on_windows(config, windows, windows, tmp_path / "straight", device="cpu", progress=False)
     with monkeypatch.context() as patch:
         _kill_after_first_checkpoint(patch)
@@ -88,9 +89,13 @@ def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatc
     a = load_checkpoint(straight / CHECKPOINT_NAME)
     b = load_checkpoint(resumed / CHECKPOINT_NAME)
     assert a["epoch"] == b["epoch"] == 2 and a["step"] == b["step"] == 8
-    assert a["model"].keys() == b["model"].keys()
-    for name in a["model"]:
-        assert torch.equal(a["model"][name], b["model"][name]), name
+    kept = ("model",) if not ema_decay else ("model", "training_model")   # with EMA: the average, its own
+    for weights in kept:
+        assert a[weights].keys() == b[weights].keys()
+        for name in a[weights]:
+            assert torch.equal(a[weights][name], b[weights][name]), (weights, name)
+    if ema_decay:
+        assert any(not torch.equal(b["model"][name], b["training_model"][name]) for name in b["model"])
     # The second epoch moved the weights: the equality is not that of two runs that stopped learning.
     assert any(not torch.equal(after_first_epoch["model"][name], b["model"][name]) for name in b["model"])
     with (resumed / "log.csv").open() as file:

@@ -1,8 +1,8 @@
 """The training loop: windows -> normalized pair features -> model losses (+ joint-space losses) -> AdamW.
 
-A run directory holds ``config.toml``, ``checkpoint.pt`` (written atomically after every epoch: model,
-optimizer, scheduler, epoch, every process's RNG states, config, normalizer, protocol, the log rows) and
-``log.csv`` (one row per epoch, appended after the checkpoint; rebuilt from it on resume). Resuming restores
+A run directory holds ``config.toml``, ``checkpoint.pt`` (written atomically after every epoch: model (with
+``train.ema_decay``, its moving average; the trained weights as ``training_model``), optimizer, scheduler,
+epoch, every process's RNG states, config, normalizer, protocol, the log rows) and ``log.csv`` (one row per epoch, appended after the checkpoint; rebuilt from it on resume). Resuming restores
 all of it, so ``1 epoch + resume to 2`` gives the same parameters as ``2 epochs``, and so does a run killed at
 any point and resumed. A training holds a lock on its run directory (kinpred.training.checkpoint).
 Shuffling is a pure function of (seed, epoch) (``DistributedSampler``), single process or torchrun.
@@ -35,6 +35,7 @@ from kinpred.training.checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_NAME, loa
 from kinpred.training.config import RunConfig, config_from_dict, config_to_dict, dumps_toml, save_config
 from kinpred.training.ddp import (all_gather_objects, all_reduce_max_, all_reduce_mean, barrier,
                                   init_distributed)
+from kinpred.training.ema import ParameterAverage
 from kinpred.training.precision import apply_speedups
 from kinpred.training.run import aggregate_samples, make_codec, predict_features, window_masks
 
@@ -337,6 +338,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.train.lr, weight_decay=config.train.weight_decay)
     milestones = sorted({max(1, round(m * config.train.epochs)) for m in config.train.milestones})
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones, gamma=config.train.gamma)
+    average = ParameterAverage(model, config.train.ema_decay) if config.train.ema_decay else None
 
     if state is None:
         normalizer = fit_normalizer(train_windows, train_indices, codec, config.train.batch_size, device)
@@ -347,7 +349,10 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
         from kinpred.representations import Normalizer
 
         normalizer = Normalizer.from_state_dict(state["normalizer"])
-        model.load_state_dict(state["model"])
+        # with EMA, "model" holds the averaged weights (what the run predicts with), "training_model" its own
+        model.load_state_dict(state["training_model"] if average is not None else state["model"])
+        if average is not None:
+            average.load(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         start_epoch, step = int(state["epoch"]), int(state["step"])
@@ -379,7 +384,9 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
     def checkpoint_state(epoch: int, rng: list[dict]) -> dict:
         return {"format": CHECKPOINT_FORMAT, "kinpred_version": __version__,
                 "config_toml": dumps_toml(config_to_dict(config)), "epoch": epoch, "step": step,
-                "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                "model": model.state_dict() if average is None else average.state_dict(model),
+                **({} if average is None else {"training_model": model.state_dict()}),
+                "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(), "rng": rng, "log": log_rows,
                 "normalizer": normalizer.state_dict(), "protocol": dataclasses.asdict(protocol),
                 "parents": list(parents), "roles": list(roles), "joint_names": list(train_windows.joint_names),
@@ -408,6 +415,8 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
                         f"training diverged at epoch {epoch + 1}, step {step + 1}: loss {float(health[0])}, "
                         f"gradient norm {float(health[1])}; {kept}; try a lower train.lr", path=out_dir)
                 step += 1
+                if average is not None:
+                    average.update(model, step)
                 seen += batch
                 for name, value in losses.items():
                     sums[name] = sums.get(name, 0.0) + value.detach().double() * batch
@@ -429,8 +438,9 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
                 # Empty on epochs without validation, so the log's columns are the same on every row.
                 row.update({name: "" for name in validation_columns(roles)})
                 if (epoch + 1) % config.train.val_every == 0:
-                    row.update(validate(model, codec, normalizer, config, val_windows, val_indices, masks,
-                                        device))
+                    with contextlib.nullcontext() if average is None else average.applied(model):
+                        row.update(validate(model, codec, normalizer, config, val_windows, val_indices, masks,
+                                            device))
             log_rows.append(row)
             # Checkpoint first, then the log: a kill in between loses a log row, which resume restores.
             save_checkpoint(checkpoint_path, checkpoint_state(epoch + 1, rng))
