@@ -2,10 +2,11 @@
 
 A run directory holds ``config.toml``, ``checkpoint.pt`` (written atomically after every epoch: model (with
 ``train.ema_decay``, its moving average; the trained weights as ``training_model``), optimizer, scheduler,
-epoch, every process's RNG states, config, normalizer, protocol, the log rows) and ``log.csv`` (one row per epoch, appended after the checkpoint; rebuilt from it on resume). Resuming restores
-all of it, so ``1 epoch + resume to 2`` gives the same parameters as ``2 epochs``, and so does a run killed at
-any point and resumed. A training holds a lock on its run directory (kinpred.training.checkpoint).
-Shuffling is a pure function of (seed, epoch) (``DistributedSampler``), single process or torchrun.
+epoch, every process's RNG states, config, normalizer, protocol, the log rows) and ``log.csv`` (one row per
+epoch, appended after the checkpoint; rebuilt from it on resume). Resuming restores all of it, so ``1 epoch +
+resume to 2`` gives the same parameters as ``2 epochs``, and so does a run killed at any point and resumed.
+A training holds a lock on its run directory (kinpred.training.checkpoint). Shuffling is a pure function of
+(seed, epoch) (``DistributedSampler``), single process or torchrun.
 """
 
 from __future__ import annotations
