@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from kinpred.data.synth.probe import (PARTNER_FRAMES, PARTNER_JOINTS, PROBE_FRAMES, canonical_frames, fit_probes,
-                                      gains, pose_error_mm, probe_features, ridge_solutions, to_frame)
+from kinpred.data.synth.probe import (FUTURE_FRAMES, PARTNER_FRAMES, PARTNER_JOINTS, PROBE_FRAMES, canonical_frames,
+                                      fit_probes, gains, pose_error_mm, probe_features, ridge_solutions, to_frame)
 from kinpred.skeleton.hhi import HHI_JOINT_NAMES
 
 J = {name: index for index, name in enumerate(HHI_JOINT_NAMES)}
@@ -69,25 +69,31 @@ def test_partner_features_are_the_partners_joints_in_the_agents_frame():
     np.testing.assert_allclose(seen, expected, atol=1e-12)
     later = blocks["delayed"].reshape(len(PARTNER_FRAMES), len(PARTNER_JOINTS), 3)[:, pelvis]
     np.testing.assert_allclose(later[:, 0], [0.01 * (observed + delay - k) for k in PARTNER_FRAMES], atol=1e-12)
+    ahead = blocks["future"].reshape(len(FUTURE_FRAMES), len(PARTNER_JOINTS), 3)[:, pelvis]
+    np.testing.assert_allclose(ahead[:, 0], [0.01 * (observed + k) for k in FUTURE_FRAMES], atol=1e-12)
     assert blocks["own"].shape == (1, len(PROBE_FRAMES) * 21 * 3 + len(PROBE_FRAMES) * 3)
     np.testing.assert_allclose(blocks["change"], 0.0, atol=1e-12)  # the agent stands still
 
 
-def blocks_from(rng, n: int, partner_drives: bool, delayed_drives: bool, noise: float) -> tuple[dict, np.ndarray]:
+def blocks_from(rng, n: int, partner_drives: bool, delayed_drives: bool, noise: float,
+                future_drives: bool = False) -> tuple[dict, np.ndarray]:
     """Probe blocks of ``n`` windows whose future change is a fixed linear map of the partner's (or the
-    delayed partner's) features plus noise; returns them and the noise alone (the best any probe can do)."""
+    delayed partner's, or its future's) features plus noise; returns them and the noise alone (the best any
+    probe can do)."""
     joints, future = 21, 2
-    own, partner, later = (rng.normal(size=(n, k)) for k in (5, 4, 4))
-    maps = np.random.default_rng(99).normal(size=(2, 4, future * joints * 3)) * 0.05
+    own, partner, later, ahead = (rng.normal(size=(n, k)) for k in (5, 4, 4, 4))
+    maps = np.random.default_rng(99).normal(size=(3, 4, future * joints * 3)) * 0.05
     floor = noise * rng.normal(size=(n, future * joints * 3))
-    change = floor + partner_drives * partner @ maps[0] + delayed_drives * later @ maps[1]
-    return {"own": own, "partner": partner, "delayed": later, "change": change}, floor
+    change = (floor + partner_drives * partner @ maps[0] + delayed_drives * later @ maps[1]
+              + future_drives * ahead @ maps[2])
+    return {"own": own, "partner": partner, "delayed": later, "future": ahead, "change": change}, floor
 
 
-@pytest.mark.parametrize("partner_drives, delayed_drives", [(True, False), (False, True), (False, False)])
-def test_gains_find_what_drives_the_future_and_nothing_else(partner_drives, delayed_drives):
+@pytest.mark.parametrize("partner_drives, delayed_drives, future_drives",
+                         [(True, False, False), (False, True, False), (False, False, False), (False, False, True)])
+def test_gains_find_what_drives_the_future_and_nothing_else(partner_drives, delayed_drives, future_drives):
     rng = np.random.default_rng(1)
-    splits = [blocks_from(rng, n, partner_drives, delayed_drives, 0.01) for n in (3000, 1000, 3000)]
+    splits = [blocks_from(rng, n, partner_drives, delayed_drives, 0.01, future_drives) for n in (3000, 1000, 3000)]
     errors = fit_probes(*({"CG": b, "CR": b} for b, _ in splits), joints=21)
     floor = pose_error_mm(np.zeros_like(splits[2][1]), splits[2][1], 21)
     result = gains(errors)["CG"]
@@ -97,6 +103,9 @@ def test_gains_find_what_drives_the_future_and_nothing_else(partner_drives, dela
     elif delayed_drives:
         assert errors["CG"]["own+delayed partner"] == pytest.approx(floor, rel=0.02)
         assert abs(result["partner"]) < 0.01 and result["delayed"] > 0.5
+    elif future_drives:  # only the oracle, which sees the partner's future, finds it
+        assert errors["CG"]["own+partner future"] == pytest.approx(floor, rel=0.02)
+        assert abs(result["partner"]) < 0.01 and abs(result["delayed"]) < 0.01 and result["oracle"] > 0.5
     else:  # nothing to find: every probe at the noise floor, no gain beyond +-1%
         assert errors["CG"]["own"] == pytest.approx(floor, rel=0.02)
-        assert abs(result["partner"]) < 0.01 and abs(result["delayed"]) < 0.01
+        assert abs(result["partner"]) < 0.01 and abs(result["delayed"]) < 0.01 and abs(result["oracle"]) < 0.01

@@ -52,5 +52,6 @@ def run(args) -> int:
             print(f"linear probe ({args.preset}, coupling {args.coupling:g}), train -> test, {agent} MPJPE avg: "
                   f"own past {e['own']:.1f} mm, + partner's past {e['own+partner']:.1f} mm "
                   f"(gain {gain['partner']:+.1%}), partner seen 0.5 s longer {e['own+delayed partner']:.1f} mm "
-                  f"(further gain {gain['delayed']:+.1%})")
+                  f"(further gain {gain['delayed']:+.1%}); the partner's whole future, an oracle (the most a linear "
+                  f"map of its joints gives) {e['own+partner future']:.1f} mm (gain {gain['oracle']:+.1%})")
     return 0

@@ -9,11 +9,14 @@ what pelvis-aligned MPJPE scores) from a few observed frames (PROBE_FRAMES befor
   canonical frame, i.e. where the partner stands and how it moves relative to the agent, the essence of
   assistance (all 21 partner joints overfit: on the demo preset they made the test error 6-17% worse);
 - ``own+delayed partner``: the partner seen ``delay_frames`` (0.5 s) longer, as the paper's delayed
-  coupling: the partner's features also at PARTNER_FRAMES before its last visible frame.
+  coupling: the partner's features also at PARTNER_FRAMES before its last visible frame;
+- ``own+partner future``: an oracle, the partner's joints also at FUTURE_FRAMES of the agent's future: the most
+  a linear map of the partner's joints can tell (a ceiling for the two probes above, not a predictor).
 
 Fitted on the train split, the ridge of each probe chosen (from RIDGES) on the validation split, scored
 on the test split: MPJPE (mm) averaged over the future frames and the non-pelvis joints. The gains are
-relative error reductions: ``partner`` = 1 - own+partner / own, ``delayed`` = 1 - own+delayed / own+partner.
+relative error reductions: ``partner`` = 1 - own+partner / own, ``delayed`` = 1 - own+delayed / own+partner,
+``oracle`` = 1 - own+partner future / own.
 numpy only (the generator does not depend on training or evaluation).
 """
 
@@ -29,9 +32,11 @@ from kinpred.skeleton.hhi import HHI_JOINT_NAMES
 # its partner (the partner over the whole second, 1-23, measured worse: -2.8% at coupling 0, overfitting).
 PROBE_FRAMES = (1, 3, 5, 9)
 PARTNER_FRAMES = PROBE_FRAMES
+# Future frames (counted from the first future one) at which the oracle probe sees the partner: every third.
+FUTURE_FRAMES = tuple(range(0, 24, 3))
 # Ridge strengths (times the number of training windows) the validation split chooses from.
 RIDGES = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
-PROBES = ("own", "own+partner", "own+delayed partner")
+PROBES = ("own", "own+partner", "own+delayed partner", "own+partner future")
 _HIPS = (HHI_JOINT_NAMES.index("LeftUpLeg"), HHI_JOINT_NAMES.index("RightUpLeg"))
 PARTNER_JOINTS = tuple(HHI_JOINT_NAMES.index(name) for name in ("Hips", "Spine1", "Neck", "Head", "LeftHand",
                                                                  "RightHand"))
@@ -61,12 +66,14 @@ def to_frame(positions: np.ndarray, rotation: np.ndarray, origin: np.ndarray) ->
 def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: int) -> dict:
     """Features and targets per agent from whole windows cg, cr (B, T, J, 3) in the world frame.
 
-    Returns {"CG": {"own", "partner", "delayed", "change"}, "CR": ...}: (B, K) feature blocks and the
-    (B, F*J*3) future pose change (pelvis-relative, from the last observed pose) the probe predicts.
+    Returns {"CG": {"own", "partner", "delayed", "future", "change"}, "CR": ...}: (B, K) feature blocks and the
+    (B, F*J*3) future pose change (pelvis-relative, from the last observed pose) the probe predicts; "future"
+    (the oracle's) holds the partner at the FUTURE_FRAMES the window has.
     """
     seen = [observed - k for k in PROBE_FRAMES]
     partner_seen = [observed - k for k in PARTNER_FRAMES]
     visible = [observed + delay_frames - k for k in PARTNER_FRAMES]
+    future = [observed + k for k in FUTURE_FRAMES if observed + k < cg.shape[1]]
     out = {}
     for name, agent, partner in (("CG", cg, cr), ("CR", cr, cg)):
         frame = canonical_frames(agent[:, observed - 1])
@@ -77,6 +84,7 @@ def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: 
                                    mine[:, seen, 0].reshape(len(agent), -1)], axis=1),
             "partner": theirs[:, partner_seen].reshape(len(agent), -1),
             "delayed": theirs[:, visible].reshape(len(agent), -1),
+            "future": theirs[:, future].reshape(len(agent), -1),
             "change": (relative[:, observed:] - relative[:, observed - 1:observed]).reshape(len(agent), -1),
         }
     return out
@@ -85,7 +93,8 @@ def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: 
 def design(blocks: dict, probe: str) -> np.ndarray:
     """(B, K) the feature matrix of ``probe`` (one of PROBES)."""
     parts = {"own": ("own",), "own+partner": ("own", "partner"),
-             "own+delayed partner": ("own", "partner", "delayed")}[probe]
+             "own+delayed partner": ("own", "partner", "delayed"),
+             "own+partner future": ("own", "partner", "future")}[probe]
     return np.concatenate([blocks[part] for part in parts], axis=1)
 
 
@@ -134,7 +143,8 @@ def fit_probes(train: dict, val: dict, test: dict, joints: int) -> dict:
 def gains(errors: dict) -> dict:
     """{"CG": {"partner", "delayed"}, ...}: relative error reductions of :func:`fit_probes`' figures."""
     return {agent: {"partner": 1.0 - e["own+partner"] / e["own"],
-                    "delayed": 1.0 - e["own+delayed partner"] / e["own+partner"]} for agent, e in errors.items()}
+                    "delayed": 1.0 - e["own+delayed partner"] / e["own+partner"],
+                    "oracle": 1.0 - e["own+partner future"] / e["own"]} for agent, e in errors.items()}
 
 
 def partner_information(data_dir: str | Path, delay_s: float = 0.5, max_windows: int = 20000) -> dict:
