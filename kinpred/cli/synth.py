@@ -23,7 +23,7 @@ def register(subparsers) -> None:
                         help="then print Zero-Vel / Const-Vel MPJPE on the test split against the paper's Table III")
     parser.add_argument("--probe", action="store_true",
                         help="then print the linear probe's partner information (own vs own + partner's past, "
-                             "and the partner seen 0.5 s longer)")
+                             "the partner seen 0.5 s longer, and the partner's future as an oracle ceiling)")
     parser.set_defaults(func=run)
 
 
