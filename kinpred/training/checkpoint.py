@@ -186,10 +186,11 @@ def restore_log(path: str | Path, rows: list[dict]) -> None:
     fsync_directory(path.parent)
 
 
-def read_log(path: str | Path, epochs: int) -> list[dict]:
-    """The rows of the CSV log ``path`` up to epoch ``epochs`` (for checkpoints of format 1, which hold none)."""
+def read_log(path: str | Path, epochs: int | None = None) -> list[dict]:
+    """The rows of the CSV log ``path`` up to epoch ``epochs`` (for checkpoints of format 1, which hold none),
+    every row with None."""
     path = Path(path)
     if not path.is_file():
         return []
     with path.open(newline="") as file:
-        return [row for row in csv.DictReader(file) if int(row["epoch"]) <= epochs]
+        return [row for row in csv.DictReader(file) if epochs is None or int(row["epoch"]) <= epochs]

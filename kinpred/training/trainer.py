@@ -73,7 +73,7 @@ def evenly_spaced(count: int, limit: int | None) -> torch.Tensor:
 def training_budget(run_dir: str | Path) -> dict:
     """{"updates", "seconds"} a run's training took, from its log (seconds: the epochs' training time, None
     for logs written before it was recorded)."""
-    rows = read_log(Path(run_dir) / LOG_NAME, epochs=10 ** 9)
+    rows = read_log(Path(run_dir) / LOG_NAME)
     if not rows:
         return {"updates": 0, "seconds": None}
     seconds = [row.get("epoch_s") for row in rows]
