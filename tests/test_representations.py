@@ -21,14 +21,21 @@ PROJECTIONS = ("svd", "gram_schmidt")
 TOLERANCE_M = 1e-6
 
 
+def numpy_global_rotations(parents, local_rotations: np.ndarray) -> np.ndarray:
+    """Reference global rotations, one joint at a time: (..., J, 3, 3) -> (..., J, 3, 3)."""
+    glob = [local_rotations[..., 0, :, :]]
+    for joint in range(1, len(parents)):
+        glob.append(glob[parents[joint]] @ local_rotations[..., joint, :, :])
+    return np.stack(glob, axis=-3)
+
+
 def numpy_fk(parents, local_rotations: np.ndarray, offsets: np.ndarray, root_translation: np.ndarray) -> np.ndarray:
     """Reference FK, one joint at a time: (..., J, 3, 3), (J, 3), (..., 3) -> positions (..., J, 3)."""
-    glob = [local_rotations[..., 0, :, :]]
+    glob = numpy_global_rotations(parents, local_rotations)
     positions = [root_translation + offsets[0]]
     for joint in range(1, len(parents)):
         parent = parents[joint]
-        positions.append(positions[parent] + np.einsum("...ij,j->...i", glob[parent], offsets[joint]))
-        glob.append(glob[parent] @ local_rotations[..., joint, :, :])
+        positions.append(positions[parent] + np.einsum("...ij,j->...i", glob[..., parent, :, :], offsets[joint]))
     return np.stack(positions, axis=-2)
 
 
@@ -94,6 +101,32 @@ def test_round_trip_on_the_real_walk_with_its_own_tree(name, walk):
     assert_same_state(decoded, state, rotations=representation.is_angle)
 
 
+@pytest.mark.parametrize("name", ANGLE_NAMES)
+def test_global_rotations_round_trip_and_are_the_composed_rotations(name, walk):
+    """rotations = "global": features are each joint's rotation composed down the tree (the reference, one
+    joint at a time), the decode returns the original local rotations and positions; on random HHI poses and
+    on the real walk with its own tree."""
+    state = random_state(np.random.default_rng(2))
+    for parents, state in ((HHI_PARENTS, state), walk):
+        representation = get_representation(name, parents, rotations="global")
+        features = representation.encode(state)
+        decoded = representation.decode(features, state.offsets)
+        assert_same_state(decoded, state)
+        if name == "rotmat":
+            expected = numpy_global_rotations(parents, state.local_rotations.numpy())
+            np.testing.assert_allclose(features[..., 3:].unflatten(-1, (len(parents), 3, 3)).numpy(), expected,
+                                       atol=1e-12)
+            local = get_representation(name, parents).encode(state)
+            np.testing.assert_allclose(features[..., :12].numpy(), local[..., :12].numpy())  # root token alike
+
+
+def test_global_rotations_are_refused_for_positions():
+    with pytest.raises(KinpredError, match="no rotations"):
+        get_representation("position", rotations="global")
+    with pytest.raises(KinpredError, match="unknown rotations"):
+        get_representation("rot6d", rotations="world")
+
+
 def test_feature_sizes_and_token_slices():
     """Sizes by hand: position 3J; angle 3 + kJ with k = 9, 6, 4; J = 21 (HHI) and 19 (mocapbank)."""
     walk_parents = (-1, 0, 1, 2, 3, 4, 5, 2, 7, 8, 9, 2, 11, 0, 13, 14, 0, 16, 17)
@@ -111,9 +144,10 @@ def test_feature_sizes_and_token_slices():
 
 @pytest.mark.parametrize("name", ANGLE_NAMES)
 @pytest.mark.parametrize("projection", PROJECTIONS)
-def test_noisy_and_zero_features_decode_to_rotations_with_exact_link_lengths(name, projection):
+@pytest.mark.parametrize("rotations", ("local", "global"))
+def test_noisy_and_zero_features_decode_to_rotations_with_exact_link_lengths(name, projection, rotations):
     state = random_state(np.random.default_rng(1))
-    representation = get_representation(name, projection=projection)
+    representation = get_representation(name, projection=projection, rotations=rotations)
     features = representation.encode(state)
     for corrupted in (features + torch.randn_like(features), torch.zeros_like(features)):
         decoded = representation.decode(corrupted, state.offsets)

@@ -18,15 +18,19 @@ from kinpred.skeleton.hhi import HHI_PARENTS
 REPRESENTATIONS = ("position", *ROTATION_ENCODINGS)
 
 
-def get_representation(name: str, parents: Sequence[int] = HHI_PARENTS, projection: str = "svd") -> Representation:
+def get_representation(name: str, parents: Sequence[int] = HHI_PARENTS, projection: str = "svd",
+                       rotations: str = "local") -> Representation:
     """The representation called ``name`` ("position", "rotmat", "rot6d", "quat") for the tree ``parents``.
 
-    ``projection`` ("svd" or "gram_schmidt") is how angle representations map features onto SO(3).
+    ``projection`` ("svd" or "gram_schmidt") is how angle representations map features onto SO(3);
+    ``rotations`` ("local" or "global") which frame their joint rotations are in (RotationRepresentation).
     """
     if name == "position":
+        if rotations != "local":
+            raise KinpredError("the position representation has no rotations; rotations must be 'local'")
         return PositionRepresentation(parents)
     if name in ROTATION_ENCODINGS:
-        return RotationRepresentation(parents, name, projection)
+        return RotationRepresentation(parents, name, projection, rotations)
     raise KinpredError(f"unknown representation {name!r}; expected one of {', '.join(REPRESENTATIONS)}")
 
 

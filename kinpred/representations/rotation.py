@@ -60,23 +60,32 @@ ROTATION_ENCODINGS: dict[str, RotationEncoding] = {
 }
 
 
+ROTATION_FRAMES = ("local", "global")
+
+
 class RotationRepresentation(Representation):
     """Features per frame: root token = root translation (3) + root rotation (k), then k per other joint.
 
-    k = 9 (rotmat), 6 (rot6d) or 4 (quat). Decoding projects every rotation onto SO(3) (``projection``:
-    "svd" or "gram_schmidt"; quaternions are normalized) and computes positions by FK with the subject's
-    offsets, so decoded link lengths equal the offsets' exactly.
+    k = 9 (rotmat), 6 (rot6d) or 4 (quat). ``rotations``: each joint's rotation relative to its parent
+    ("local", the BVH's and the URDF's joint angles) or in the frame the features are in ("global": R_parent ·
+    R_local down the tree, so a hand's orientation does not move when only the trunk does). Decoding projects
+    every rotation onto SO(3) (``projection``: "svd" or "gram_schmidt"; quaternions are normalized), takes
+    global ones back to local (R_parentᵀ R_joint, exact on SO(3)) and computes positions by FK with the
+    subject's offsets, so decoded link lengths equal the offsets' exactly.
     """
 
     is_angle = True
 
-    def __init__(self, parents: Sequence[int], encoding: str, projection: str = "svd"):
+    def __init__(self, parents: Sequence[int], encoding: str, projection: str = "svd", rotations: str = "local"):
         super().__init__(parents)
         if encoding not in ROTATION_ENCODINGS:
             raise KinpredError(f"unknown rotation encoding {encoding!r}; "
                                f"expected one of {', '.join(ROTATION_ENCODINGS)}")
+        if rotations not in ROTATION_FRAMES:
+            raise KinpredError(f"unknown rotations {rotations!r}; expected one of {', '.join(ROTATION_FRAMES)}")
         self.encoding = ROTATION_ENCODINGS[encoding]
         self.projection = check_projection(projection)
+        self.rotations = rotations
         self.name = encoding
 
     @property
@@ -96,13 +105,18 @@ class RotationRepresentation(Representation):
         if state.local_rotations is None:
             raise KinpredError(f"{self.name} representation needs local rotations; this state has positions "
                                "only (e.g. a position-model prediction)")
-        rotations = self.encoding.to_features(state.local_rotations)
-        return torch.cat((state.root_translation, rotations.flatten(-2)), dim=-1)
+        rotations = state.local_rotations
+        if self.rotations == "global":
+            rotations = self.fk.transforms(rotations, state.offsets[..., None, :, :], state.root_translation)[0]
+        features = self.encoding.to_features(rotations)
+        return torch.cat((state.root_translation, features.flatten(-2)), dim=-1)
 
     def decode(self, features: torch.Tensor, offsets: torch.Tensor) -> AgentState:
         self._check_features(features, offsets)
         root_translation = features[..., :3]
         encoded = features[..., 3:].unflatten(-1, (self.num_joints, self.encoding.size))
         rotations = self.encoding.from_features(encoded, self.projection)
+        if self.rotations == "global":
+            rotations = self.fk.local_rotations(rotations)
         positions = self.fk.positions(rotations, offsets[..., None, :, :], root_translation)
         return AgentState(positions, root_translation, rotations, offsets)

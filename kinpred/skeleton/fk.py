@@ -71,6 +71,14 @@ class ForwardKinematics:
         """Joint positions (..., J, 3); arguments as in :meth:`transforms`."""
         return self.transforms(local_rotations, offsets, root_translation)[1]
 
+    def local_rotations(self, global_rotations: torch.Tensor) -> torch.Tensor:
+        """Local rotations (..., J, 3, 3) from global ones (..., J, 3, 3), :meth:`transforms`' inverse:
+        R_local_j = R_parentᵀ R_j (the root's unchanged)."""
+        parents = global_rotations.new_tensor(self.parents[1:], dtype=torch.long)
+        parent = global_rotations.index_select(-3, parents)
+        children = global_rotations[..., 1:, :, :]
+        return torch.cat([global_rotations[..., :1, :, :], parent.transpose(-1, -2) @ children], dim=-3)
+
 
 def fk_positions(parents: Sequence[int], local_rotations: torch.Tensor, offsets: torch.Tensor,
                  root_translation: torch.Tensor) -> torch.Tensor:

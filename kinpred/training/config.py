@@ -71,8 +71,12 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class RepresentationConfig:
+    """rotations (angle representations): each joint's rotation relative to its parent ("local") or in the
+    pair's canonical frame ("global"; kinpred.representations.RotationRepresentation)."""
+
     name: Literal["position", "rotmat", "rot6d", "quat"] = "position"
     projection: Literal["svd", "gram_schmidt"] = "svd"
+    rotations: Literal["local", "global"] = "local"
 
 
 @dataclass(frozen=True)
@@ -176,6 +180,9 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
     top = {k: _convert(document[k], t, k, path) for k, t in (("name", str), ("seed", int)) if k in document}
     sections = {s: dataclass_from_dict(typing.get_type_hints(RunConfig)[s], document.get(s, {}), s, path)
                 for s in _SECTIONS}
+    if sections["representation"].name == "position" and sections["representation"].rotations != "local":
+        raise KinpredError("representation.rotations: the position representation has no rotations; leave it "
+                           "'local'", path=path)
     model_table = dict(document.get("model", {}))
     model_name = model_table.pop("name", "idd")
     if model_name not in MODEL_CONFIGS:

@@ -155,11 +155,11 @@ def _drop_sample_axis(state: AgentState) -> AgentState:
                       squeeze(state.local_rotations), offsets)
 
 
-def make_codec(representation: str, projection: str, parents, observed: int, agents: int = 2):
+def make_codec(representation: str, projection: str, parents, observed: int, agents: int = 2,
+               rotations: str = "local"):
     from kinpred.representations import PairCodec, get_representation
 
-    return PairCodec(get_representation(representation, parents=tuple(parents), projection=projection), observed,
-                     agents)
+    return PairCodec(get_representation(representation, tuple(parents), projection, rotations), observed, agents)
 
 
 def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
@@ -175,7 +175,7 @@ def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
     protocol = Protocol(**state["protocol"])
     roles = tuple(state.get("roles", HHI_ASSIST.roles))  # checkpoints before kinpred took any data: HHI-Assist
     codec = make_codec(config.representation.name, config.representation.projection, state["parents"],
-                       protocol.observed, len(roles))
+                       protocol.observed, len(roles), config.representation.rotations)
     representation = codec.representation
     model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
                         protocol.observed, protocol.future, agents=len(roles))
