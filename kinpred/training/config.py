@@ -85,7 +85,8 @@ class TrainConfig:
     validation runs every ``val_every`` epochs. (No loader workers: windows are gathered from memory.)
     bf16: the denoiser under bf16 autocast; compile: torch.compile the denoiser (both for GPUs, default off;
     kinpred.training.precision). ema_decay > 0: the run predicts with an exponential moving average of the
-    weights (kinpred.training.ema; 0 = the last weights)."""
+    weights (kinpred.training.ema; 0 = the last weights). mirror: the share of training windows mirrored left to
+    right (both agents alike; kinpred.skeleton.mirror; 0 = none)."""
 
     epochs: int = 50
     batch_size: int = 256
@@ -98,6 +99,7 @@ class TrainConfig:
     bf16: bool = False
     compile: bool = False
     ema_decay: float = 0.0
+    mirror: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -153,6 +155,7 @@ _RANGES = {
     ("train", "grad_clip"): (lambda v: v > 0, "positive"),
     ("train", "val_every"): (lambda v: v >= 1, "at least 1"),
     ("train", "ema_decay"): (lambda v: 0.0 <= v < 1.0, "in [0, 1)"),
+    ("train", "mirror"): (lambda v: 0.0 <= v <= 1.0, "in [0, 1]"),
     ("sample", "steps"): (lambda v: v >= 1, "at least 1"),
     ("sample", "samples"): (lambda v: v >= 1, "at least 1"),
 }

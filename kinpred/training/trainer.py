@@ -28,6 +28,7 @@ from kinpred import __version__
 from kinpred.data.dataset import dataset_state
 from kinpred.devices import peak_memory_mb, resolve_device
 from kinpred.errors import KinpredError
+from kinpred.skeleton.mirror import mirror_permutation, mirror_some
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_NAME, load_run_checkpoint, pause_point,
                                          read_log, remove_stale_temporaries, restore_log, rng_state_of_rank,
@@ -208,6 +209,14 @@ def validate(model, codec, normalizer, config: RunConfig, windows, indices: torc
     return {key: value / max(count, 1) for key, value in totals.items()}
 
 
+def _mirror_partner(config: RunConfig, windows) -> tuple[int, ...]:
+    """The left-right partner of each joint of the windows' tree, for train.mirror."""
+    try:
+        return mirror_permutation(windows.joint_names, windows.skeleton_parents)
+    except KinpredError as error:
+        raise KinpredError(f"train.mirror = {config.train.mirror:g}: {error}") from None
+
+
 def _tensorboard(out_dir: Path):
     """A SummaryWriter when tensorboard is installed (optional), else None."""
     try:
@@ -376,6 +385,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
         raise KinpredError("data.delayed observes a partner longer: it needs a dataset of two agents")
     masks = window_masks(protocol.window, data.observed, data.delay_frames if data.delayed else None,
                          len(roles)).to(device)
+    mirror_partner = _mirror_partner(config, train_windows) if config.train.mirror else None
     sampler = DistributedSampler(range(len(train_indices)), num_replicas=context.world_size, rank=context.rank,
                                  shuffle=True, seed=config.seed, drop_last=False)
     writer = _tensorboard(out_dir) if context.is_main else None
@@ -406,6 +416,9 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
                 pause_point(f"epoch {epoch + 1} step {step + 1}")
                 states = tuple(s.to(device) for s in batches.get(batch_indices))
                 batch = len(batch_indices)
+                if mirror_partner is not None:
+                    chosen = torch.rand(batch, device=device) < config.train.mirror
+                    states = mirror_some(states, mirror_partner, chosen)
                 losses = window_losses(step_module, codec, normalizer, config.losses, states,
                                        batch_masks(masks, batch), data.observed)
                 health = optimizer_update(losses["loss"], model, optimizer, config.train.grad_clip, context)
