@@ -73,10 +73,10 @@ def _kill_after_first_checkpoint(monkeypatch):
     monkeypatch.setattr(trainer, "save_checkpoint", save_then_die)
 
 
-@pytest.mark.parametrize("ema_decay", [0.0, 0.9])
-def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch, ema_decay):
+@pytest.mark.parametrize("ema_decay, mirror", [(0.0, 0.0), (0.9, 0.0), (0.0, 0.5)])
+def test_resume_continues_exactly_like_an_uninterrupted_run(tmp_path, monkeypatch, ema_decay, mirror):
     windows = smooth_windows()
-    config = tiny_config(ema_decay=ema_decay)
+    config = tiny_config(ema_decay=ema_decay, mirror=mirror)
     straight = train_on_windows(config, windows, windows, tmp_path / "straight", device="cpu", progress=False)
     with monkeypatch.context() as patch:
         _kill_after_first_checkpoint(patch)
