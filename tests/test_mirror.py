@@ -10,7 +10,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-import kinpred.training.trainer as trainer
+from kinpred.training import trainer
 from kinpred.errors import KinpredError
 from kinpred.skeleton import HHI_JOINT_NAMES, HHI_PARENTS, AgentState
 from kinpred.skeleton.bvh import read_bvh

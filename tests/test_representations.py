@@ -106,8 +106,7 @@ def test_global_rotations_round_trip_and_are_the_composed_rotations(name, walk):
     """rotations = "global": features are each joint's rotation composed down the tree (the reference, one
     joint at a time), the decode returns the original local rotations and positions; on random HHI poses and
     on the real walk with its own tree."""
-    state = random_state(np.random.default_rng(2))
-    for parents, state in ((HHI_PARENTS, state), walk):
+    for parents, state in ((HHI_PARENTS, random_state(np.random.default_rng(2))), walk):
         representation = get_representation(name, parents, rotations="global")
         features = representation.encode(state)
         decoded = representation.decode(features, state.offsets)
