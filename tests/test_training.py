@@ -17,8 +17,8 @@ from kinpred.models import IDDConfig
 from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.hhi import HHI_CHANNEL_ORDER, HHI_JOINT_NAMES, HHI_PARENTS
 from kinpred.skeleton.rotations import rotvec_to_rotmat
-from kinpred.training import (CHECKPOINT_NAME, DataConfig, RunConfig, TrainConfig, TrainingDiverged,
-                              load_checkpoint, load_run, save_checkpoint)
+from kinpred.training import (CHECKPOINT_NAME, DataConfig, RepresentationConfig, RunConfig, TrainConfig,
+                              TrainingDiverged, load_checkpoint, load_run, save_checkpoint)
 from kinpred.training.trainer import train_on_windows
 
 PROTOCOL = Protocol(observed=6, future=6, stride=2)
@@ -318,7 +318,7 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
             return {}, window + self.error * torch.where(mask[..., None], 0.0, 1.0)
 
     cg, cr = smooth_windows().get(torch.arange(6))
-    codec = make_codec("rot6d", "svd", HHI_PARENTS, PROTOCOL.observed)
+    codec = make_codec(RepresentationConfig("rot6d", "svd"), HHI_PARENTS, PROTOCOL.observed)
     normalizer = Normalizer.fit(codec.encode(cg, cr)[0])
     weights = LossWeights(diffusion=0.0, fk_position=1.0, geodesic=2.0, velocity=3.0, link_length=4.0)
     mask = batch_masks(window_masks(PROTOCOL.window, PROTOCOL.observed, None), 6)

@@ -68,10 +68,10 @@ class RotationRepresentation(Representation):
 
     k = 9 (rotmat), 6 (rot6d) or 4 (quat). ``rotations``: each joint's rotation relative to its parent
     ("local", the BVH's and the URDF's joint angles) or in the frame the features are in ("global": R_parent ·
-    R_local down the tree, so a hand that keeps its orientation while the trunk leans keeps its features). Decoding projects
-    every rotation onto SO(3) (``projection``: "svd" or "gram_schmidt"; quaternions are normalized), takes
-    global ones back to local (R_parentᵀ R_joint, exact on SO(3)) and computes positions by FK with the
-    subject's offsets, so decoded link lengths equal the offsets' exactly.
+    R_local down the tree, so a hand that keeps its orientation while the trunk leans keeps its features).
+    Decoding projects every rotation onto SO(3) (``projection``: "svd" or "gram_schmidt"; quaternions are
+    normalized), takes global ones back to local (R_parentᵀ R_joint, exact on SO(3)) and computes positions by
+    FK with the subject's offsets, so decoded link lengths equal the offsets' exactly.
     """
 
     is_angle = True

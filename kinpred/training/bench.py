@@ -44,8 +44,7 @@ def untrained_run(config: RunConfig, device: torch.device, parents=HHI_PARENTS) 
 
     data = config.data
     protocol = Protocol(data.source_fps, data.fps, data.observed, data.future, data.stride)
-    codec = make_codec(config.representation.name, config.representation.projection, parents, data.observed,
-                       rotations=config.representation.rotations)
+    codec = make_codec(config.representation, parents, data.observed)
     model = build_model(config.model_name, config.model, codec.representation.dim,
                         codec.representation.token_slices, data.observed, data.future).to(device)
     return Run(config.name, model, codec, None, protocol, config, data.delay_frames, config.sample.sampler,

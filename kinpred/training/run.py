@@ -19,7 +19,7 @@ from kinpred.errors import KinpredError
 from kinpred.skeleton.hhi import HHI_PARENTS
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.checkpoint import CHECKPOINT_NAME, load_run_checkpoint
-from kinpred.training.config import DataConfig, RunConfig, config_from_dict
+from kinpred.training.config import DataConfig, RepresentationConfig, RunConfig, config_from_dict
 
 AGGREGATES = ("mean", "median", "none")
 
@@ -155,11 +155,12 @@ def _drop_sample_axis(state: AgentState) -> AgentState:
                       squeeze(state.local_rotations), offsets)
 
 
-def make_codec(representation: str, projection: str, parents, observed: int, agents: int = 2,
-               rotations: str = "local"):
+def make_codec(representation: RepresentationConfig, parents, observed: int, agents: int = 2):
+    """The pair codec of a run config's ``[representation]`` for the tree ``parents``."""
     from kinpred.representations import PairCodec, get_representation
 
-    return PairCodec(get_representation(representation, tuple(parents), projection, rotations), observed, agents)
+    return PairCodec(get_representation(representation.name, tuple(parents), representation.projection,
+                                        representation.rotations), observed, agents)
 
 
 def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
@@ -174,8 +175,7 @@ def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
     config = config_from_dict(tomllib.loads(state["config_toml"]), run_dir / CHECKPOINT_NAME)
     protocol = Protocol(**state["protocol"])
     roles = tuple(state.get("roles", HHI_ASSIST.roles))  # checkpoints before kinpred took any data: HHI-Assist
-    codec = make_codec(config.representation.name, config.representation.projection, state["parents"],
-                       protocol.observed, len(roles), config.representation.rotations)
+    codec = make_codec(config.representation, state["parents"], protocol.observed, len(roles))
     representation = codec.representation
     model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
                         protocol.observed, protocol.future, agents=len(roles))
@@ -200,7 +200,7 @@ def baseline_run(name: str, protocol=None, parents=HHI_PARENTS, device: str | to
     if name not in BASELINES:
         raise KinpredError(f"baseline must be one of {', '.join(BASELINES)}, got {name!r}")
     protocol = Protocol() if protocol is None else protocol
-    codec = make_codec("position", "svd", parents, protocol.observed, len(roles))
+    codec = make_codec(RepresentationConfig(), parents, protocol.observed, len(roles))
     representation = codec.representation
     model = build_model(name, MODEL_CONFIGS[name](), representation.dim, representation.token_slices,
                         protocol.observed, protocol.future, agents=len(roles))

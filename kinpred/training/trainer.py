@@ -335,8 +335,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
 
     parents = tuple(train_windows.skeleton_parents)
     roles = tuple(train_windows.roles)
-    codec = make_codec(config.representation.name, config.representation.projection, parents, data.observed,
-                       len(roles), config.representation.rotations)
+    codec = make_codec(config.representation, parents, data.observed, len(roles))
     representation = codec.representation
     seed_everything(config.seed)
     model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
