@@ -365,3 +365,28 @@ def test_log_keeps_validation_columns_on_epochs_without_validation(tmp_path):
         rows = list(csv.DictReader(file))
     assert [row["val_loss"] != "" for row in rows] == [False, True]
     assert math.isfinite(float(rows[1]["val_mpjpe_cr_mm"]))
+
+
+
+@pytest.mark.parametrize("rotations, label", [("local", "rot6d"), ("global", "rot6d global")])
+def test_evaluation_rows_and_reports_name_the_rotations_frame(tiny_dataset, tmp_path, capsys, rotations, label):
+    # two 6D runs that differ only in the frame of their rotations must be told apart in results and reports
+    import json
+
+    from kinpred.cli import main
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY_RUN.replace('name = "rot6d"', f'name = "rot6d"\nrotations = "{rotations}"'))
+    run, out = tmp_path / "run", tmp_path / "row.json"
+    assert main(["train", "--config", str(config), "--data", str(tiny_dataset), "--out", str(run),
+                 "--device", "cpu", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--data", str(tiny_dataset), "--max-windows", "4",
+                 "--out", str(out)]) == 0
+    row = json.loads(out.read_text())
+    assert (row["representation"], row["rotations"]) == ("rot6d", rotations)
+    assert f"[{label}] on test" in capsys.readouterr().out
+    assert main(["evaluate", "--baseline", "zero_vel", "--data", str(tiny_dataset), "--max-windows", "4",
+                 "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["rotations"] is None
+    assert "[position] on test" in capsys.readouterr().out

@@ -26,6 +26,7 @@ from kinpred.data.synth import PRESETS, generate_dataset
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
+from kinpred.representations import representation_label
 from kinpred.skeleton import AgentState
 
 FIT_VERDICTS = {None: "– (not fitted)", True: "yes", False: "**NO**"}
@@ -132,7 +133,7 @@ def export_section(example: ExampleWindow, data_dir: Path, out_dir: Path) -> str
               "fit within tolerance", "DOFs outside the limits", "joints over the velocity limit"]
     at_s = (example.start + observed) / example.windows.protocol.fps
     return (f"## Export: a prediction as URDF joint trajectories\n\n{example.entry.name} "
-            f"({example.run.representation}) predicted the second after {at_s:.2f} s of take {take.pair} "
+            f"({representation_label(example.run.representation, example.run.rotations)}) predicted the second after {at_s:.2f} s of take {take.pair} "
             f"{take.take} ({take.maneuver}); both agents were exported with `kinpred.export.export_prediction` "
             "(observed and predicted frames, column `predicted` = 1 for the latter). Each motion CSV, replayed "
             "through pinocchio on its URDF, is drawn beside the prediction (predicted frames only).\n\n"

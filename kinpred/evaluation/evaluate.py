@@ -2,7 +2,7 @@
 
 The row's schema is fixed (see the README's "Evaluation" section)::
 
-    {"model", "representation", "split", "samples", "aggregate", "steps", "delayed", "oracle", "windows",
+    {"model", "representation", "rotations", "split", "samples", "aggregate", "steps", "delayed", "oracle", "windows",
      "fps", "ablate", "mpjpe_mm": {"CG": {"85", "330", "580", "750", "1000", "avg"}, "CR": {...}},
      (one key per agent, named by the dataset's roles; HHI-Assist: CG and CR)
      "best_of_n_mm", "apd_mm", "energy_score_mm": each {"CG": {the horizons}, "CR": ...} over the N samples,
@@ -242,6 +242,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     return {
         "model": run.name,
         "representation": _representation_name(run),
+        "rotations": getattr(run, "rotations", None),
         "split": split,
         "samples": samples,
         "aggregate": aggregate,

@@ -17,6 +17,7 @@ from kinpred.evaluation import paper
 from kinpred.evaluation.metrics import HORIZONS_MS
 from kinpred.evaluation.plausibility import CONTACT_HEIGHT_M
 from kinpred.evaluation.plots import row_label, row_roles
+from kinpred.representations import representation_label
 
 ANGLE_REPRESENTATIONS = ("rotmat", "rot6d", "quat")
 # Link lengths at or below this are "kept" (float32 FK of a ~2 m pose rounds at about 1e-4 mm).
@@ -102,6 +103,11 @@ def is_angle_row(row: dict) -> bool:
     return not row.get("baseline") and row["representation"] in ANGLE_REPRESENTATIONS
 
 
+def row_representation(row: dict) -> str:
+    """The row's representation as the report names it (rows written before the "rotations" key: local)."""
+    return representation_label(row["representation"], row.get("rotations"))
+
+
 def findings(rows: Sequence[dict]) -> list[Finding]:
     """The report's measured claims: angle models keep link lengths (mean |Δ| < 0.01 mm) where position
     models do not, and each learned model beats Zero-Vel and Const-Vel on average MPJPE (per agent)."""
@@ -113,10 +119,10 @@ def findings(rows: Sequence[dict]) -> list[Finding]:
         worst = max(row["link_length_mm"][agent]["mean_abs"] for agent in row_roles(row))
         figures = ", ".join(f"{agent} {_link(row['link_length_mm'][agent]['mean_abs'])} mm" for agent in row_roles(row))
         if is_angle_row(row):
-            out.append(Finding(f"{row['name']} ({row['representation']}) keeps link lengths: mean |Δ| {figures} "
+            out.append(Finding(f"{row['name']} ({row_representation(row)}) keeps link lengths: mean |Δ| {figures} "
                                f"(< {KEPT_LINK_MM} mm)", worst < KEPT_LINK_MM))
         else:
-            out.append(Finding(f"{row['name']} ({row['representation']}) does not keep link lengths: mean |Δ| "
+            out.append(Finding(f"{row['name']} ({row_representation(row)}) does not keep link lengths: mean |Δ| "
                                f"{figures} (≥ {KEPT_LINK_MM} mm)", worst >= KEPT_LINK_MM))
     baselines = [row for row in main if row.get("baseline")]
     for row in main:
@@ -192,7 +198,7 @@ def _table_iv(rows: Sequence[dict], source: DataSource) -> str:
         if not is_main_row(row) or row.get("baseline"):
             continue
         links = row["link_length_mm"]
-        lines.append([row_label(row), row["representation"], source.note] + _run_cells(row, _SHORT_KEYS)
+        lines.append([row_label(row), row_representation(row), source.note] + _run_cells(row, _SHORT_KEYS)
                      + [_link(links[a][k]) for a in roles for k in ("mean_abs", "std")]
                      + [f"{_link(links[a]['mean_abs_vs_calibrated'])} ± {_link(links[a]['std_vs_calibrated'])}"
                         for a in roles])
@@ -316,7 +322,7 @@ def _training(row: dict) -> list[str]:
 def _settings_table(rows: Sequence[dict]) -> str:
     header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "steps",
               "delayed", "training updates", "training s"]
-    lines = [[row["name"], row["model"], row["representation"], row["split"], str(row["windows"]),
+    lines = [[row["name"], row["model"], row_representation(row), row["split"], str(row["windows"]),
               str(row["samples"]), row["aggregate"] + (" (oracle)" if row.get("oracle") else ""),
               "–" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
              + _training(row) for row in rows]
@@ -380,7 +386,7 @@ def write_report(path: str | Path, rows: Sequence[dict], title: str, **kwargs) -
 
 def format_row(row: dict) -> str:
     """A few lines of text summarizing one evaluation row (for the terminal)."""
-    lines = [f"{row_label(row)} [{row['representation']}] on {row['split']} ({row['windows']} windows, "
+    lines = [f"{row_label(row)} [{row_representation(row)}] on {row['split']} ({row['windows']} windows, "
              f"{row['samples']} sample(s), {row['aggregate']}{' = oracle' if row.get('oracle') else ''}"
              f"{', network ablated' if row.get('ablate') else ''})"]
     lines.append("       " + " ".join(f"{k:>7}" for k in _HORIZON_KEYS) + "   link |Δ| mm (vs last obs / calibrated)")

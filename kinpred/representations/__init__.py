@@ -34,6 +34,12 @@ def get_representation(name: str, parents: Sequence[int] = HHI_PARENTS, projecti
     raise KinpredError(f"unknown representation {name!r}; expected one of {', '.join(REPRESENTATIONS)}")
 
 
+def representation_label(name: str, rotations: str | None) -> str:
+    """How reports name a representation: its name, with " global" for rotations in the canonical frame."""
+    return name + (" global" if rotations == "global" else "")
+
+
 __all__ = ["Normalizer", "PROJECTIONS", "PairCodec", "PositionRepresentation", "REPRESENTATIONS", "Representation",
            "RigidTransform", "RotationRepresentation", "canonical_transform", "geodesic_distance",
-           "get_representation", "heading_yaw", "project_to_so3", "rot6d_to_rotmat", "rotmat_to_rot6d"]
+           "get_representation", "heading_yaw", "project_to_so3", "representation_label", "rot6d_to_rotmat",
+           "rotmat_to_rot6d"]

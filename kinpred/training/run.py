@@ -92,6 +92,11 @@ class Run:
         return self.codec.representation.name
 
     @property
+    def rotations(self) -> str | None:
+        """The frame of an angle representation's rotations ("local" or "global"); None for positions."""
+        return getattr(self.codec.representation, "rotations", None)
+
+    @property
     def delay(self) -> int:
         """Frames the partner is observed longer under delayed coupling."""
         if self.delay_frames is not None:
