@@ -367,7 +367,6 @@ def test_log_keeps_validation_columns_on_epochs_without_validation(tmp_path):
     assert math.isfinite(float(rows[1]["val_mpjpe_cr_mm"]))
 
 
-
 @pytest.mark.parametrize("rotations, label", [("local", "rot6d"), ("global", "rot6d global")])
 def test_evaluation_rows_and_reports_name_the_rotations_frame(tiny_dataset, tmp_path, capsys, rotations, label):
     # two 6D runs that differ only in the frame of their rotations must be told apart in results and reports

@@ -2,8 +2,8 @@
 
 The row's schema is fixed (see the README's "Evaluation" section)::
 
-    {"model", "representation", "rotations", "split", "samples", "aggregate", "steps", "delayed", "oracle", "windows",
-     "fps", "ablate", "mpjpe_mm": {"CG": {"85", "330", "580", "750", "1000", "avg"}, "CR": {...}},
+    {"model", "representation", "rotations", "split", "samples", "aggregate", "steps", "delayed", "oracle",
+     "windows", "fps", "ablate", "mpjpe_mm": {"CG": {"85", "330", "580", "750", "1000", "avg"}, "CR": {...}},
      (one key per agent, named by the dataset's roles; HHI-Assist: CG and CR)
      "best_of_n_mm", "apd_mm", "energy_score_mm": each {"CG": {the horizons}, "CR": ...} over the N samples,
      "link_length_mm": {"CG": {"mean_abs", "std", "mean_abs_vs_calibrated", "std_vs_calibrated"}, "CR": ...},
