@@ -147,11 +147,6 @@ def trace_links(names: Sequence[str], parents: Sequence[int]) -> list[int]:
     return [joint - 1 for joint in leaves[:2]]
 
 
-def _representation_name(run) -> str:
-    representation = run.representation
-    return representation if isinstance(representation, str) else representation.name
-
-
 def predict_future(run, states: Sequence[AgentState], samples: int, aggregate: str, steps: int | None,
                    delayed: bool) -> tuple[tuple[AgentState, ...], tuple[AgentState, ...]]:
     """One prediction per window and agent, (B, F, ...), and the N samples it came from, (B, N, F, ...),
@@ -241,8 +236,8 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     by_agent = lambda key: {agent: s[key] for agent, s in zip(agents, summaries)}  # noqa: E731
     return {
         "model": run.name,
-        "representation": _representation_name(run),
-        "rotations": getattr(run, "rotations", None),
+        "representation": run.representation,
+        "rotations": run.rotations,
         "split": split,
         "samples": samples,
         "aggregate": aggregate,

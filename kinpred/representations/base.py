@@ -27,6 +27,7 @@ class Representation(ABC):
 
     name: str
     is_angle: bool
+    rotations: str | None  # the frame of angle features' rotations ("local" or "global"); None for positions
 
     def __init__(self, parents: Sequence[int]):
         self.parents = tuple(int(p) for p in parents)

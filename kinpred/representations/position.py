@@ -17,6 +17,7 @@ class PositionRepresentation(Representation):
 
     name = "position"
     is_angle = False
+    rotations = None
 
     @property
     def token_slices(self) -> tuple[slice, ...]:

@@ -94,7 +94,7 @@ class Run:
     @property
     def rotations(self) -> str | None:
         """The frame of an angle representation's rotations ("local" or "global"); None for positions."""
-        return getattr(self.codec.representation, "rotations", None)
+        return self.codec.representation.rotations
 
     @property
     def delay(self) -> int:
