@@ -16,7 +16,6 @@ from matplotlib.figure import Figure
 from kinpred.evaluation.metrics import HORIZONS_MS
 
 _AGENT_COLORS = ("tab:blue", "tab:orange")
-SYNTHETIC_NOTE = "this run, synthetic data"
 
 
 def agent_color(index: int) -> str:
@@ -40,7 +39,7 @@ def row_roles(row: dict) -> list[str]:
     return list(row["mpjpe_mm"])
 
 
-def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str = SYNTHETIC_NOTE) -> Path:
+def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str) -> Path:
     """PNG: MPJPE (mm) per future frame for each row, one panel per agent, the paper's horizons marked;
     ``note`` says what data the figures were measured on."""
     agents = row_roles(rows[0])
@@ -63,7 +62,7 @@ def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str = SY
     return save_figure(figure, path)
 
 
-def plot_link_length_traces(rows: Sequence[dict], path: str | Path, note: str = SYNTHETIC_NOTE) -> Path:
+def plot_link_length_traces(rows: Sequence[dict], path: str | Path, note: str) -> Path:
     """PNG: link length minus its length at the last observed frame over the window, mean and ±1 std
     band over the traced windows, per traced link (rows of panels) and agent (columns); frames at or
     before 0 ms are observed (ground truth), later ones predicted."""

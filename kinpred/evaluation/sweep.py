@@ -25,7 +25,7 @@ from pathlib import Path
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import Plan, run_plan
 from kinpred.evaluation.plots import row_roles
-from kinpred.evaluation.report import markdown_table
+from kinpred.evaluation.report import DataSource, markdown_table
 
 SWEEP_TYPES = {"preset": str, "couplings": list, "data_seed": int}
 SWEEP_NAME = "sweep.json"
@@ -118,7 +118,7 @@ def plot_sweep(points: Sequence[dict], path: str | Path) -> Path:
     """PNG: the MPJPE ratios (left) and the probe gains (right) against the coupling, per agent."""
     from matplotlib.figure import Figure
 
-    from kinpred.evaluation.plots import SYNTHETIC_NOTE, agent_color, save_figure
+    from kinpred.evaluation.plots import agent_color, save_figure
 
     couplings = [point["coupling"] for point in points]
     agents = _agents(points)
@@ -140,7 +140,7 @@ def plot_sweep(points: Sequence[dict], path: str | Path) -> Path:
     for ax in (left, right):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    figure.suptitle(f"Interaction against the generator's coupling ({SYNTHETIC_NOTE})")
+    figure.suptitle(f"Interaction against the generator's coupling ({DataSource().note})")
     return save_figure(figure, path)
 
 

@@ -18,6 +18,12 @@ from kinpred.skeleton.hhi import HHI_PARENTS
 REPRESENTATIONS = ("position", *ROTATION_ENCODINGS)
 
 
+def check_rotations(name: str, rotations: str) -> None:
+    """Raise KinpredError where ``rotations`` cannot apply to the representation ``name``: positions have none."""
+    if name == "position" and rotations != "local":
+        raise KinpredError("the position representation has no rotations; rotations must be 'local'")
+
+
 def get_representation(name: str, parents: Sequence[int] = HHI_PARENTS, projection: str = "svd",
                        rotations: str = "local") -> Representation:
     """The representation called ``name`` ("position", "rotmat", "rot6d", "quat") for the tree ``parents``.
@@ -25,9 +31,8 @@ def get_representation(name: str, parents: Sequence[int] = HHI_PARENTS, projecti
     ``projection`` ("svd" or "gram_schmidt") is how angle representations map features onto SO(3);
     ``rotations`` ("local" or "global") which frame their joint rotations are in (RotationRepresentation).
     """
+    check_rotations(name, rotations)
     if name == "position":
-        if rotations != "local":
-            raise KinpredError("the position representation has no rotations; rotations must be 'local'")
         return PositionRepresentation(parents)
     if name in ROTATION_ENCODINGS:
         return RotationRepresentation(parents, name, projection, rotations)
@@ -40,6 +45,6 @@ def representation_label(name: str, rotations: str | None) -> str:
 
 
 __all__ = ["Normalizer", "PROJECTIONS", "PairCodec", "PositionRepresentation", "REPRESENTATIONS", "Representation",
-           "RigidTransform", "RotationRepresentation", "canonical_transform", "geodesic_distance",
+           "RigidTransform", "RotationRepresentation", "canonical_transform", "check_rotations", "geodesic_distance",
            "get_representation", "heading_yaw", "project_to_so3", "representation_label", "rot6d_to_rotmat",
            "rotmat_to_rot6d"]

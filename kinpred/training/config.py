@@ -174,6 +174,7 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
     """A RunConfig from a parsed TOML document (see the module docstring for the layout)."""
     from kinpred.losses import LossWeights
     from kinpred.models import MODEL_CONFIGS
+    from kinpred.representations import check_rotations
 
     path = Path(path)
     known = {"name", "seed", "model", "losses", *_SECTIONS}
@@ -183,9 +184,10 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
     top = {k: _convert(document[k], t, k, path) for k, t in (("name", str), ("seed", int)) if k in document}
     sections = {s: dataclass_from_dict(typing.get_type_hints(RunConfig)[s], document.get(s, {}), s, path)
                 for s in _SECTIONS}
-    if sections["representation"].name == "position" and sections["representation"].rotations != "local":
-        raise KinpredError("representation.rotations: the position representation has no rotations; leave it "
-                           "'local'", path=path)
+    try:
+        check_rotations(sections["representation"].name, sections["representation"].rotations)
+    except KinpredError as error:
+        raise KinpredError(f"representation.rotations: {error.message}", path=path) from None
     model_table = dict(document.get("model", {}))
     model_name = model_table.pop("name", "idd")
     if model_name not in MODEL_CONFIGS:
