@@ -230,9 +230,10 @@ def test_coupling_is_recorded_keeps_durations_and_rejects_negative_values(tmp_pa
     assert read_settings(tmp_path) is None
 
 
-def test_at_strong_coupling_contact_holds_and_the_receiver_stands_up(tmp_path):
+@pytest.mark.parametrize("coupling", [0.0, 2.0])
+def test_contact_holds_and_the_receiver_stands_up_at_no_and_at_strong_coupling(tmp_path, coupling):
     spec = preset_specs("tiny")[0]  # AA-RM ChairSideAssist
-    take = write_take(tmp_path, spec, {}, seed=0, coupling=2.0)
+    take = write_take(tmp_path, spec, {}, seed=0, coupling=coupling)
     cg, cr = (positions(read_bvh(tmp_path / name)) for name in (take.cg_file, take.cr_file))
     contact = contact_frame(cg, cr)
     assert contact > 0
@@ -240,9 +241,9 @@ def test_at_strong_coupling_contact_holds_and_the_receiver_stands_up(tmp_path):
     body = np.concatenate([cr, 0.5 * (cr[:, 1:] + cr[:, parents])], axis=1)
     hands = cg[:, [J["LeftHand"], J["RightHand"]]]
     distance = np.linalg.norm(hands[:, :, None] - body[:, None], axis=-1).min(axis=-1)
-    # Held through the rise: at coupling 0 and 1 within 0.21 m of the nearest joint or link midpoint, at 2
-    # (both trunks pushed 4/3 as far) one hand comes up to 0.23 m away (measured on this take; 0.27 m when
-    # the pushes grew with C itself).
+    # Held through the rise: at coupling 0 and 1 within 0.21 m of the nearest joint or link midpoint (at 0 the
+    # caregiver's trunk follows its own plan, its hands the receiver), at 2 (both trunks pushed 4/3 as far) one
+    # hand comes up to 0.23 m away (measured on this take; 0.27 m when the pushes grew with C itself).
     assert (distance[contact:contact + int(3 * FPS)] < 0.25).all()
     leg = np.linalg.norm(cr[0, J["LeftUpLeg"]] - cr[0, J["LeftLeg"]]) + np.linalg.norm(
         cr[0, J["LeftLeg"]] - cr[0, J["LeftFoot"]])
@@ -263,3 +264,48 @@ def test_lean_angles_invert_lean_vector_by_hand():
     np.testing.assert_allclose(angles[0, :2, 0], [-0.1, -0.1], atol=1e-12)
     back = lean_vector(angles, np.array([0.0]), trunk)
     np.testing.assert_allclose(back, [[0.1, 0.0, 0.0]], atol=1e-12)
+
+
+def test_at_progress_reads_the_signal_where_the_actual_progress_reaches_the_wanted_one():
+    from kinpred.data.synth.profiles import ramp
+    from kinpred.data.synth.tasks import at_progress
+
+    fps = 24.0
+    times = np.arange(int(12 * fps)) / fps
+    actual, planned = ramp(times, 4.0, 4.0), ramp(times, 3.5, 4.0)  # the plan leads by 0.5 s
+    # Read back the actual progress itself: where the two differ it must give the wanted progress (the frame
+    # where the actual progress reaches it), away from the smoothed joins at the movement's ends.
+    seen = at_progress(actual, actual, planned, fps)
+    middle = (times > 5.0) & (times < 7.0)
+    np.testing.assert_allclose(seen[middle], planned[middle], atol=2e-3)
+    # Outside the movement every frame reads itself; a point signal (F, 3) is re-timed alike per coordinate.
+    np.testing.assert_array_equal(seen[times < 2.0], actual[times < 2.0])
+    points = np.stack([actual, 2.0 * actual, np.zeros_like(actual)], axis=-1)
+    np.testing.assert_allclose(at_progress(points, actual, planned, fps)[:, 1], 2.0 * seen, atol=1e-12)
+
+
+@pytest.mark.parametrize("index", [0, 1])  # ChairSideAssist, BedFullAssist
+def test_at_coupling_0_the_caregivers_trunk_ignores_the_receivers_reaction_delay(tmp_path, monkeypatch, index):
+    """The same take with the receiver reacting 0.4 s or 1.0 s after the pull: at coupling 0 the caregiver's
+    trunk follows its own plan (its hands still hold the receiver), at coupling 1 it follows the receiver."""
+    import dataclasses
+
+    from kinpred.data.synth import tasks
+
+    spec = preset_specs("tiny")[index]
+    sampled = tasks.sample_timeline
+    trunk_shift = {}
+    for coupling in (0.0, 1.0):
+        trunks = []
+        for delay in (0.4, 1.0):
+            monkeypatch.setattr(tasks, "sample_timeline", lambda *args, delay=delay, **kwargs: dataclasses.replace(
+                sampled(*args, **kwargs), delay=delay))
+            folder = tmp_path / f"{coupling}-{delay}"
+            folder.mkdir()
+            take = write_take(folder, spec, {}, seed=0, coupling=coupling)
+            trunks.append(positions(read_bvh(folder / take.cg_file))[:, J["Spine1"]])
+        trunk_shift[coupling] = np.linalg.norm(trunks[0] - trunks[1], axis=-1).max()
+    # Measured on these takes: at most 2.8 cm at coupling 0 (what is left of the receiver's idle sway in its lean
+    # target), 15-17 cm at coupling 1.
+    assert trunk_shift[0.0] < 0.04
+    assert trunk_shift[1.0] > 0.10

@@ -3,7 +3,8 @@
 Every family follows the same causal chain (see :mod:`coupling`): the caregiver reaches contact points
 on the receiver (``reach``), prepares, then pulls (``drive``); the receiver follows the pull after a
 reaction delay (``progress``); the caregiver's trunk keeps the contact points in reach and its feet step
-when the receiver's body moves away, so each agent's future depends on the other's past.
+when the receiver's body moves away, so each agent's future depends on the other's past. The coupling scales
+the responses; at coupling 0 the caregiver's trunk and steps follow its own plan (:func:`caregiver_progress`).
 
 Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
 X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
@@ -15,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from kinpred.data.synth.anthropometry import Subject
 from kinpred.data.synth.coupling import (contact_points, elbow_poles, facing, hands_to_nearest, heading_towards,
@@ -122,6 +124,57 @@ def time_of(signal: np.ndarray, times: np.ndarray, level: float) -> float:
     """First time a rising (F,) ``signal`` reaches ``level`` (the last time if it never does)."""
     index = int(np.searchsorted(signal, level))
     return float(times[min(index, len(times) - 1)])
+
+
+# The reaction the caregiver plans with where it does not follow the receiver (coupling 0): the means of
+# sample_timeline's delay (at coupling 0) and follow time constant.
+PLANNED_DELAY_S = 0.7
+PLANNED_TIME_CONSTANT_S = 0.275
+# How smoothly (s) the caregiver's re-timed view of the receiver joins the actual one around the movement.
+RETIME_SMOOTHING_S = 0.25
+# The receiver's idle sway (s) a caregiver that does not follow it (coupling 0) smooths out of its lean target.
+PLANNED_SMOOTHING_S = 0.5
+
+
+def caregiver_progress(couple: Couple, fps: float, coupling: float) -> np.ndarray:
+    """(F,) the receiver's progress as the caregiver's trunk and steps follow it: the actual progress at
+    coupling >= 1; at 0 the progress it plans from its own pull (the drive after the mean reaction delay), which
+    tells nothing of this receiver's own delay; a blend in between. Its hands hold the actual contact points."""
+    if coupling >= 1.0:
+        return couple.progress
+    planned = delayed_follow(couple.drive, fps, PLANNED_DELAY_S / (1.0 + 0.5 * coupling), PLANNED_TIME_CONSTANT_S)
+    return planned + coupling * (couple.progress - planned)
+
+
+def caregiver_target(target: np.ndarray, progress: np.ndarray, seen: np.ndarray, fps: float,
+                     coupling: float) -> np.ndarray:
+    """(F, 3) the point the caregiver's trunk leans towards, from the receiver's actual ``target`` (F, 3) (the
+    middle of the contact points) and ``progress`` (F,): at coupling >= 1 that point; at 0 the point at the
+    caregiver's own view of the progress ``seen`` (F,) (:func:`caregiver_progress`), without the receiver's
+    idle sway (low-passed over PLANNED_SMOOTHING_S), so that its trunk answers nothing the receiver does;
+    a blend in between."""
+    if coupling >= 1.0:
+        return target
+    planned = at_progress(gaussian_filter1d(target, PLANNED_SMOOTHING_S * fps, axis=0, mode="nearest"), progress,
+                          seen, fps)
+    return planned + coupling * (target - planned)
+
+
+def at_progress(signal: np.ndarray, progress: np.ndarray, wanted: np.ndarray, fps: float) -> np.ndarray:
+    """(F, ...) ``signal`` (F, ...), e.g. a point on the receiver's body, seen at the receiver's progress
+    ``wanted`` (F,) instead of its actual, non-decreasing ``progress`` (F,): each frame reads the frame where the
+    actual progress reaches the wanted one, by linear interpolation. Outside the movement (``wanted`` at the
+    progress's first or last value) a frame reads itself, the time shift joining smoothly (RETIME_SMOOTHING_S)."""
+    frames = np.arange(len(progress), dtype=np.float64)
+    increasing = progress + 1e-9 * frames  # np.interp needs increasing points where progress is flat
+    moving = (wanted > progress[0] + 1e-6) & (wanted < progress[-1] - 1e-6)
+    shift = np.where(moving, np.interp(wanted, increasing, frames) - frames, 0.0)
+    shift = gaussian_filter1d(shift, RETIME_SMOOTHING_S * fps, mode="nearest")
+    source = np.clip(frames + shift, 0.0, len(frames) - 1.0)
+    low = np.floor(source).astype(int)
+    high = np.minimum(low + 1, len(frames) - 1)
+    weight = (source - low).reshape((-1,) + (1,) * (signal.ndim - 1))
+    return signal[low] + weight * (signal[high] - signal[low])
 
 
 def idle_amplitude(live: Liveliness) -> np.ndarray:
@@ -347,10 +400,11 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
                                              (cg.trunk_length, cr.trunk_length))
     cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), cr_idle,
                               rng, live[1], fps)
-    target = lean_target(style, cr_body, near_side)
+    seen = caregiver_progress(couple, fps, coupling)
+    target = caregiver_target(lean_target(style, cr_body, near_side), p, seen, fps, coupling)
     yaw0 = heading_towards(center[None], target[:1])[0]
     feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
-    cg_feet = caregiver_steps(times, p, feet0, shift, rng, coupling)
+    cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
                                             np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle, cg_sway,
                                             live[0], coupling))
@@ -408,11 +462,12 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
                                              (cg.trunk_length, cr.trunk_length), sit_up)
     angles = spine_angles(curl, cr_idle * (0.2 + 0.8 * sit_up)[:, None, None])
     cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
-    target = lean_target(style, cr_body, near_side)
+    seen = caregiver_progress(couple, fps, coupling)
+    target = caregiver_target(lean_target(style, cr_body, near_side), p, seen, fps, coupling)
     yaw0 = heading_towards(center[None], target[:1])[0]
     feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
     shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
-    cg_feet = caregiver_steps(times, p, feet0, shift, rng, coupling)
+    cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
                                             np.deg2rad(10.0 if style == "hug" else 5.0), cg_idle, cg_sway,
                                             live[0], coupling))
@@ -460,9 +515,10 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
     cr_body = solve_body(cr, body)
     center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
-    target = lean_target("axilla", cr_body, "Right")
+    seen = caregiver_progress(couple, fps, coupling)
+    target = caregiver_target(lean_target("axilla", cr_body, "Right"), p, seen, fps, coupling)
     feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
-    cg_feet = caregiver_steps(times, p, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
+    cg_feet = caregiver_steps(times, seen, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
                               coupling)
     cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0, cg_idle,
                                             cg_sway, live[0], coupling))
