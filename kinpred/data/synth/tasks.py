@@ -4,7 +4,7 @@ Every family follows the same causal chain (see :mod:`coupling`): the caregiver 
 on the receiver (``reach``), prepares, then pulls (``drive``); the receiver follows the pull after a
 reaction delay (``progress``); the caregiver's trunk keeps the contact points in reach and its feet step
 when the receiver's body moves away, so each agent's future depends on the other's past. The coupling scales
-the responses; at coupling 0 the caregiver's trunk and steps follow its own plan (:func:`caregiver_progress`).
+the responses; at coupling 0 the caregiver's trunk and steps follow its own plan (:func:`caregiver_view`).
 
 Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
 X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
@@ -136,28 +136,22 @@ RETIME_SMOOTHING_S = 0.25
 PLANNED_SMOOTHING_S = 0.5
 
 
-def caregiver_progress(couple: Couple, fps: float, coupling: float) -> np.ndarray:
-    """(F,) the receiver's progress as the caregiver's trunk and steps follow it: the actual progress at
-    coupling >= 1; at 0 the progress it plans from its own pull (the drive after the mean reaction delay), which
-    tells nothing of this receiver's own delay; a blend in between. Its hands hold the actual contact points."""
+def caregiver_view(couple: Couple, target: np.ndarray, fps: float, coupling: float) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) the receiver's progress the caregiver's steps follow and (F, 3) the point its trunk leans towards,
+    from the receiver's actual ``target`` (F, 3) (the middle of the contact points).
+
+    At coupling >= 1 the actual progress and point. At 0 the caregiver's own plan: the progress it expects from
+    its pull (the drive after the mean reaction delay), which tells nothing of this receiver's own delay, and
+    the point at that progress without the receiver's idle sway (low-passed over PLANNED_SMOOTHING_S), so that
+    its trunk and steps answer nothing the receiver does; a blend in between. Its hands hold the actual points.
+    """
     if coupling >= 1.0:
-        return couple.progress
+        return couple.progress, target
     planned = delayed_follow(couple.drive, fps, PLANNED_DELAY_S / (1.0 + 0.5 * coupling), PLANNED_TIME_CONSTANT_S)
-    return planned + coupling * (couple.progress - planned)
-
-
-def caregiver_target(target: np.ndarray, progress: np.ndarray, seen: np.ndarray, fps: float,
-                     coupling: float) -> np.ndarray:
-    """(F, 3) the point the caregiver's trunk leans towards, from the receiver's actual ``target`` (F, 3) (the
-    middle of the contact points) and ``progress`` (F,): at coupling >= 1 that point; at 0 the point at the
-    caregiver's own view of the progress ``seen`` (F,) (:func:`caregiver_progress`), without the receiver's
-    idle sway (low-passed over PLANNED_SMOOTHING_S), so that its trunk answers nothing the receiver does;
-    a blend in between."""
-    if coupling >= 1.0:
-        return target
-    planned = at_progress(gaussian_filter1d(target, PLANNED_SMOOTHING_S * fps, axis=0, mode="nearest"), progress,
-                          seen, fps)
-    return planned + coupling * (target - planned)
+    seen = planned + coupling * (couple.progress - planned)
+    smooth = gaussian_filter1d(target, PLANNED_SMOOTHING_S * fps, axis=0, mode="nearest")
+    planned_target = at_progress(smooth, couple.progress, seen, fps)
+    return seen, planned_target + coupling * (target - planned_target)
 
 
 def at_progress(signal: np.ndarray, progress: np.ndarray, wanted: np.ndarray, fps: float) -> np.ndarray:
@@ -400,8 +394,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
                                              (cg.trunk_length, cr.trunk_length))
     cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), cr_idle,
                               rng, live[1], fps)
-    seen = caregiver_progress(couple, fps, coupling)
-    target = caregiver_target(lean_target(style, cr_body, near_side), p, seen, fps, coupling)
+    seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
     yaw0 = heading_towards(center[None], target[:1])[0]
     feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
     cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
@@ -462,8 +455,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
                                              (cg.trunk_length, cr.trunk_length), sit_up)
     angles = spine_angles(curl, cr_idle * (0.2 + 0.8 * sit_up)[:, None, None])
     cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
-    seen = caregiver_progress(couple, fps, coupling)
-    target = caregiver_target(lean_target(style, cr_body, near_side), p, seen, fps, coupling)
+    seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
     yaw0 = heading_towards(center[None], target[:1])[0]
     feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
     shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
@@ -515,8 +507,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
     cr_body = solve_body(cr, body)
     center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
-    seen = caregiver_progress(couple, fps, coupling)
-    target = caregiver_target(lean_target("axilla", cr_body, "Right"), p, seen, fps, coupling)
+    seen, target = caregiver_view(couple, lean_target("axilla", cr_body, "Right"), fps, coupling)
     feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
     cg_feet = caregiver_steps(times, seen, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
                               coupling)
