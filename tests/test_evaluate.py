@@ -146,6 +146,7 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsamples = true\n': "wrong type",
         'name = "x"\n[[entries]]\nname = "a"\nconfig = "missing.toml"\n': "not found",
         'name = "x"\n': "no [[entries]]",
+        'name = "x"\nmirror = 1.5\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.mirror must be in [0, 1]",
     }
     for number, (text, message) in enumerate(cases.items()):
         plan = _write_plan(tmp_path / f"plan{number}.toml", text)
@@ -196,3 +197,17 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
     for entry in long.entries:
         if entry.config is not None:
             assert long.epochs == 6 * load_config(entry.config).train.epochs
+
+
+def test_a_plan_overrides_the_epochs_and_the_mirrored_share_of_every_run(tmp_path):
+    from kinpred.evaluation.experiment import entry_config, load_plan
+
+    config = tmp_path / "run.toml"
+    config.write_text('name = "run"\n[model]\nname = "simlpe"\n[train]\nepochs = 3\nmirror = 0.25\nlr = 0.002\n')
+    entry = '[[entries]]\nname = "a"\nconfig = "run.toml"\n'
+    plain = load_plan(_write_plan(tmp_path / "plain.toml", entry))
+    longer = load_plan(_write_plan(tmp_path / "longer.toml", f"epochs = 18\nmirror = 1\n{entry}"))
+    assert (entry_config(plain.entries[0], plain).train.epochs, entry_config(plain.entries[0], plain).train.mirror) \
+        == (3, 0.25)
+    train = entry_config(longer.entries[0], longer).train
+    assert (train.epochs, train.mirror, train.lr) == (18, 1.0, 0.002)

@@ -8,6 +8,7 @@ A plan is a TOML file::
     max_eval_windows = 2000   # evaluate a random subset of each split (omit: every window)
     batch_size = 256          # evaluation batch
     epochs = 3                # optional: overrides every run config's train.epochs
+    mirror = 0.5              # optional: overrides every run config's train.mirror (the share mirrored, 0-1)
     max_train_windows = 4000  # optional: overrides every run config's data.max_train_windows
     max_val_windows = 64      # optional: overrides every run config's data.max_val_windows
     animate = "IDD 6D + FK"   # optional: the entry whose prediction the GIF shows
@@ -80,6 +81,7 @@ class Plan:
     max_eval_windows: int | None = None
     batch_size: int = 256
     epochs: int | None = None
+    mirror: float | None = None
     max_train_windows: int | None = None
     max_val_windows: int | None = None
     animate: str | None = None
@@ -91,8 +93,8 @@ class Plan:
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
-               "epochs": int, "max_train_windows": int, "max_val_windows": int, "animate": str, "protocol": dict,
-               "defaults": dict, "sweep": dict, "entries": list}
+               "epochs": int, "mirror": (int, float), "max_train_windows": int, "max_val_windows": int,
+               "animate": str, "protocol": dict, "defaults": dict, "sweep": dict, "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
 
@@ -160,6 +162,10 @@ def load_plan(path: str | Path) -> Plan:
             raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
+    if "mirror" in document:
+        if not 0.0 <= document["mirror"] <= 1.0:
+            raise KinpredError(f"plan.mirror must be in [0, 1], got {document['mirror']!r}", path=path)
+        document["mirror"] = float(document["mirror"])
     if "name" not in document:
         document["name"] = path.stem
     return Plan(entries=entries, protocol=protocol, path=path, **document)
@@ -173,12 +179,14 @@ def evaluation_protocol(plan: Plan):
 
 
 def entry_config(entry: PlanEntry, plan: Plan):
-    """The entry's RunConfig with the plan's overrides (epochs, max_train_windows, max_val_windows) applied."""
+    """The entry's RunConfig with the plan's overrides (epochs, mirror, max_train_windows, max_val_windows)
+    applied."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
-    if plan.epochs is not None:
-        config = dataclasses.replace(config, train=dataclasses.replace(config.train, epochs=plan.epochs))
+    train = {key: getattr(plan, key) for key in ("epochs", "mirror") if getattr(plan, key) is not None}
+    if train:
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, **train))
     data = {key: getattr(plan, key) for key in ("max_train_windows", "max_val_windows")
             if getattr(plan, key) is not None}
     return dataclasses.replace(config, data=dataclasses.replace(config.data, **data)) if data else config
