@@ -195,6 +195,28 @@ def test_reaction_follows_the_drive_only_after_the_delay():
     np.testing.assert_allclose(follow, expected, atol=1e-12)
 
 
+def test_the_receiver_follows_the_pull_at_coupling_1_and_its_own_clock_at_0():
+    """Contact at 2.0 s; the caregiver pulls 0.3 s or 1.0 s later, the receiver's own preparation is 0.6 s, its
+    reaction delay 0.5 s (5 frames at 10 fps): by hand, the ramp is > 0 from the first frame after its start."""
+    import dataclasses
+
+    from kinpred.data.synth.tasks import Timeline, couple_signals
+
+    timeline = Timeline(reach_start=1.0, reach_duration=1.0, prepare=0.3, pull_duration=2.0, delay=0.5,
+                        follow_time_constant=0.2, release=np.inf, end=10.0, receiver_prepare=0.6)
+    later = dataclasses.replace(timeline, prepare=1.0)
+
+    def first_moving_frame(tl, coupling):
+        return int(np.argmax(couple_signals(tl, 10.0, coupling).progress > 0))
+
+    # coupling 1: the pull at 2.3 s (> 0 from frame 24) or 3.0 s (frame 31), 5 frames later
+    assert (first_moving_frame(timeline, 1.0), first_moving_frame(later, 1.0)) == (29, 36)
+    # coupling 0: its own start at 2.6 s (frame 27) whenever the caregiver pulls
+    assert (first_moving_frame(timeline, 0.0), first_moving_frame(later, 0.0)) == (32, 32)
+    np.testing.assert_array_equal(couple_signals(timeline, 10.0, 0.0).progress,
+                                  couple_signals(later, 10.0, 0.0).progress)
+
+
 def test_two_bone_ik_keeps_bone_lengths_reaches_and_bends_towards_the_pole():
     from kinpred.data.synth.poses import two_bone_ik
 

@@ -4,7 +4,8 @@
   them (two-bone IK in :mod:`poses`); its trunk leans and squats so that the points stay in reach
   (:func:`lean_to_reach`), so the caregiver follows the receiver's progress.
 - The receiver moves only after contact plus a reaction delay, following the caregiver's pull
-  (:func:`kinpred.data.synth.profiles.delayed_follow`); its hands hold the caregiver (:func:`receiver_hands`).
+  (:func:`kinpred.data.synth.profiles.delayed_follow`; at coupling 0 its own clock); its hands hold the
+  caregiver (:func:`receiver_hands`).
 """
 
 from __future__ import annotations

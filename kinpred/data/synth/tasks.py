@@ -4,7 +4,8 @@ Every family follows the same causal chain (see :mod:`coupling`): the caregiver 
 on the receiver (``reach``), prepares, then pulls (``drive``); the receiver follows the pull after a
 reaction delay (``progress``); the caregiver's trunk keeps the contact points in reach and its feet step
 when the receiver's body moves away, so each agent's future depends on the other's past. The coupling scales
-the responses; at coupling 0 the caregiver's trunk and steps follow its own plan (:func:`caregiver_view`).
+the responses; at coupling 0 the receiver keeps its own time (:func:`couple_signals`) and the caregiver's trunk
+and steps follow its own plan (:func:`caregiver_view`).
 
 Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
 X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
@@ -70,6 +71,7 @@ class Timeline:
     follow_time_constant: float
     release: float          # np.inf: the caregiver keeps holding
     end: float
+    receiver_prepare: float  # the receiver's own wait after contact, which it keeps to where it follows no pull
 
     @property
     def contact(self) -> float:
@@ -79,12 +81,20 @@ class Timeline:
     def pull_start(self) -> float:
         return self.contact + self.prepare
 
+    @property
+    def receiver_start(self) -> float:
+        """When the receiver's own movement (coupling 0) starts, before its reaction delay."""
+        return self.contact + self.receiver_prepare
+
 
 def sample_timeline(rng: np.random.Generator, pull_s: float, before_s: float, after_s: float,
                     coupling: float) -> Timeline:
     """Phase durations around the means ``pull_s`` (the movement), ``before_s`` (idle), ``after_s``; the
     receiver's reaction delay (0.4-1.0 s at coupling 0, 0.27-0.67 s at 1) shortens as ``coupling`` grows (a
-    prompter response to the pull)."""
+    prompter response to the pull). The receiver's own preparation, as long as the caregiver's on average, is
+    drawn from a stream of its own (``rng``'s, jumped), so that ``rng``'s draws and every take at coupling >= 1
+    are as without it."""
+    own_clock = np.random.Generator(rng.bit_generator.jumped())
     speed = rng.lognormal(0.0, 0.2)
     reach_start = before_s * rng.uniform(0.5, 1.5)
     reach = rng.uniform(0.9, 1.8) * speed
@@ -95,7 +105,7 @@ def sample_timeline(rng: np.random.Generator, pull_s: float, before_s: float, af
     delay = slowest_delay / (1.0 + 0.5 * coupling)
     release = moved_by + rng.uniform(0.8, 2.0) if rng.random() < 0.5 else np.inf
     return Timeline(reach_start, reach, prepare, pull, delay, rng.uniform(0.15, 0.4), release,
-                    moved_by + after_s * rng.uniform(0.7, 1.3))
+                    moved_by + after_s * rng.uniform(0.7, 1.3), own_clock.uniform(0.3, 1.0))
 
 
 @dataclass
@@ -105,17 +115,22 @@ class Couple:
     times: np.ndarray
     reach: np.ndarray       # caregiver's hands: 0 at rest, 1 on the contact points
     drive: np.ndarray       # caregiver's pull, 0 -> 1
-    progress: np.ndarray    # receiver's movement, 0 -> 1, follows the drive after the delay
+    progress: np.ndarray    # receiver's movement, 0 -> 1, follows the drive after the delay (coupling >= 1)
     engage: np.ndarray      # receiver's hands: 0 at rest, 1 holding the caregiver
     contact_frame: int
 
 
-def couple_signals(timeline: Timeline, fps: float) -> Couple:
+def couple_signals(timeline: Timeline, fps: float, coupling: float) -> Couple:
+    """The take's signals. The receiver follows the caregiver's pull at coupling >= 1 and its own clock (the same
+    movement from its own start, ``timeline.receiver_start``) at 0, a blend between: at 0 the pull, which times
+    the caregiver's own plan (:func:`caregiver_view`), is no common cause that the receiver's rise would reveal."""
     times = np.arange(int(round(timeline.end * fps)) + 1) / fps
     release = 1.0 - ramp(times, timeline.release, 1.0)
     reach = ramp(times, timeline.reach_start, timeline.reach_duration) * release
     drive = ramp(times, timeline.pull_start, timeline.pull_duration)
-    progress = delayed_follow(drive, fps, timeline.delay, timeline.follow_time_constant)
+    own = ramp(times, timeline.receiver_start, timeline.pull_duration)
+    followed = drive if coupling >= 1.0 else own + coupling * (drive - own)
+    progress = delayed_follow(followed, fps, timeline.delay, timeline.follow_time_constant)
     engage = ramp(times, timeline.contact + 0.5 * timeline.delay, 0.8) * release
     return Couple(times, reach, drive, progress, engage, int(round(timeline.contact * fps)))
 
@@ -364,7 +379,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
                  live: Roles, coupling: float) -> tuple[Pose, Pose]:
     """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
     tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=3.1, coupling=coupling)
-    couple = couple_signals(tl, fps)
+    couple = couple_signals(tl, fps, coupling)
     lag = rng.uniform(*TRANSMISSION_LAG_S)
     times, p = couple.times, couple.progress
     h = cr.height
@@ -422,7 +437,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     """Task 2: the receiver sits up from lying on a bed (45.72 cm) to sitting on its edge; full assist,
     side assist or front (hug)."""
     tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=7.2, coupling=coupling)
-    couple = couple_signals(tl, fps)
+    couple = couple_signals(tl, fps, coupling)
     lag = rng.uniform(*TRANSMISSION_LAG_S)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
@@ -472,7 +487,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     """Task 3: the receiver rises from lying on the floor to standing, the caregiver lifting from behind
     under the arms (full assist)."""
     tl = sample_timeline(rng, pull_s=7.0, before_s=1.5, after_s=3.0, coupling=coupling)
-    couple = couple_signals(tl, fps)
+    couple = couple_signals(tl, fps, coupling)
     lag = rng.uniform(*TRANSMISSION_LAG_S)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
