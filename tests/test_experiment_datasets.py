@@ -19,6 +19,7 @@ from kinpred.training.config import load_config, save_config
 PLAN = """
 name = "roles"
 max_eval_windows = 100000
+max_val_windows = 8
 animate = "IDD 6D"
 [[entries]]
 name = "Zero-Vel"
@@ -144,3 +145,4 @@ def test_experiment_on_a_one_person_bvh_dataset(tmp_path):
     assert zero_vel["source"] == "this run, solo" and float(zero_vel["person avg"]) == pytest.approx(held_mm, abs=0.051)
     assert fit_mm is None and "fit residual" not in report.lower() and "## Interaction" not in report
     assert "person mean abs Δ" in report  # the positions-vs-angles table of the learned row
+    assert "The plan sets for every run config: data.max_val_windows = 8." in report

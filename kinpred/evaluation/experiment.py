@@ -178,18 +178,27 @@ def evaluation_protocol(plan: Plan):
     return Protocol(**plan.protocol)
 
 
+# The run-config keys a plan may set for every run, (section, key); the plan's field has the key's name.
+PLAN_OVERRIDES = (("train", "epochs"), ("train", "mirror"), ("data", "max_train_windows"), ("data", "max_val_windows"))
+
+
+def plan_overrides(plan: Plan) -> dict[str, dict]:
+    """{section: {key: value}} of the run-config keys ``plan`` sets (PLAN_OVERRIDES that are not None)."""
+    overrides: dict[str, dict] = {}
+    for section, key in PLAN_OVERRIDES:
+        if getattr(plan, key) is not None:
+            overrides.setdefault(section, {})[key] = getattr(plan, key)
+    return overrides
+
+
 def entry_config(entry: PlanEntry, plan: Plan):
-    """The entry's RunConfig with the plan's overrides (epochs, mirror, max_train_windows, max_val_windows)
-    applied."""
+    """The entry's RunConfig with the plan's overrides (:func:`plan_overrides`) applied."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
-    train = {key: getattr(plan, key) for key in ("epochs", "mirror") if getattr(plan, key) is not None}
-    if train:
-        config = dataclasses.replace(config, train=dataclasses.replace(config.train, **train))
-    data = {key: getattr(plan, key) for key in ("max_train_windows", "max_val_windows")
-            if getattr(plan, key) is not None}
-    return dataclasses.replace(config, data=dataclasses.replace(config.data, **data)) if data else config
+    for section, values in plan_overrides(plan).items():
+        config = dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **values)})
+    return config
 
 
 def _is_finished(run_dir: Path, config) -> bool:
@@ -427,6 +436,10 @@ def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device
              f"evaluation windows: {', '.join(f'{s}: {len(w)}' for s, w in results.windows.items())}"
              + (f" (a random {plan.max_eval_windows} of each evaluated)" if plan.max_eval_windows else ""),
              f"Training and evaluation took {time.perf_counter() - started:.0f} s (runs reused where finished)."]
+    overrides = [f"{section}.{key} = {value:g}" for section, values in plan_overrides(plan).items()
+                 for key, value in values.items()]
+    if overrides:
+        facts.insert(1, f"The plan sets for every run config: {', '.join(overrides)}.")
     return write_report(out_dir / "report.md", results.rows, f"kinpred experiment: {plan.name}",
                         description=plan.description, facts=facts, source=results.source,
                         images={caption: str(path.relative_to(out_dir)) for caption, path in images.items()})
