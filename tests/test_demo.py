@@ -70,3 +70,17 @@ def test_demo_cli_rejects_an_unknown_preset_in_one_line(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo"), "--preset", "huge"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "huge" in error[-1]
+
+
+def test_demo_refuses_a_folder_of_other_data_or_of_an_earlier_generator(tmp_path, capsys):
+    """A folder is marked for its preset, seed and generator version; a demo with any of them other is refused
+    before anything is generated or trained there, in one line."""
+    out = tmp_path / "demo"
+    out.mkdir()
+    for marker, named in (({"preset": "tiny", "seed": 0}, "generator version 1"),  # before versions were kept
+                          ({"preset": "demo", "seed": 3, "generator_version": 2}, "seed 3")):
+        (out / "demo.json").write_text(json.dumps(marker))
+        assert main(["demo", "--out", str(out), "--preset", "tiny"]) == 2
+        error = capsys.readouterr().err.strip().splitlines()
+        assert len(error) == 1 and named in error[0] and str(out) in error[0]
+        assert sorted(path.name for path in out.iterdir()) == ["demo.json"]

@@ -53,6 +53,24 @@ def test_sweep_generates_each_coupling_and_reports_ratios_beside_the_probe(tmp_p
     assert (out / "data" / "c0" / "manifest.csv").stat().st_mtime_ns == stamp
 
 
+def test_a_sweep_refuses_data_of_another_generator_version_and_keeps_it(tmp_path, capsys):
+    from kinpred.data.synth import generate_dataset
+    from kinpred.data.synth.dataset import GENERATOR_VERSION
+
+    plan_path = tmp_path / "plan.toml"
+    plan_path.write_text(PLAN.replace("couplings = [0, 1.5]", "couplings = [0]"))
+    data = tmp_path / "out" / "data" / "c0"
+    generate_dataset(data, "tiny", seed=0, progress=False, coupling=0.0)
+    settings = json.loads((data / "synth.json").read_text())
+    del settings["version"]  # as written before the generator recorded its version
+    (data / "synth.json").write_text(json.dumps(settings))
+    stamp = (data / "manifest.csv").stat().st_mtime_ns
+    assert main(["experiment", "--plan", str(plan_path), "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and str(data / "synth.json") in error[0] and f"version None (wanted {GENERATOR_VERSION})" in error[0]
+    assert (data / "manifest.csv").stat().st_mtime_ns == stamp and not (tmp_path / "out" / "c0").exists()
+
+
 def test_sweep_table_errors_name_the_key(tmp_path):
     path = tmp_path / "plan.toml"
     path.write_text(PLAN.replace("couplings = [0, 1.5]", "couplings = [-1]"))

@@ -23,6 +23,7 @@ import numpy as np
 
 from kinpred.data.index import MANIFEST_NAME
 from kinpred.data.synth import PRESETS, generate_dataset
+from kinpred.data.synth.dataset import GENERATOR_VERSION
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
@@ -63,14 +64,17 @@ def _stage(number: int, text: str, progress: bool) -> None:
 
 
 def claim_out_dir(out_dir: Path, preset: str, seed: int) -> None:
-    """Mark ``out_dir`` as a demo of (preset, seed) in ``demo.json``, so that a later demo with other data
-    never reuses its dataset or runs; a folder marked for other data is an error."""
-    marker, wanted = out_dir / "demo.json", {"preset": preset, "seed": seed}
+    """Mark ``out_dir`` as a demo of (preset, seed, the generator's version) in ``demo.json``, so that a later
+    demo with other data never reuses its dataset or runs; a folder marked for other data is an error."""
+    marker = out_dir / "demo.json"
+    wanted = {"preset": preset, "seed": seed, "generator_version": GENERATOR_VERSION}
     if marker.is_file():
         found = json.loads(marker.read_text())
         if found != wanted:
             raise KinpredError(f"this folder holds the demo of preset {found.get('preset')!r}, seed "
-                               f"{found.get('seed')}; choose another --out or remove it", path=out_dir)
+                               f"{found.get('seed')}, generator version {found.get('generator_version', 1)} "
+                               f"(this kinpred: {GENERATOR_VERSION}); choose another --out or remove it",
+                               path=out_dir)
         return
     out_dir.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(wanted) + "\n")

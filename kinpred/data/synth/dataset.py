@@ -46,8 +46,18 @@ PRETRAIN_PAIR = "VK-DW"         # task 4 (unconstrained), invented initials
 # pairs in no official split that perform every benchmark maneuver there.
 SPLIT_SHARES = {"val": 0.043, "test": 0.108, "unlisted": 0.2}
 UNLISTED_PAIRS = ("MW-TK", "HS-AL")
-# Written beside manifest.csv: how the dataset was generated (preset, seed, coupling).
+# Written beside manifest.csv: how the dataset was generated (generator_settings).
 SETTINGS_NAME = "synth.json"
+# The generator's version, raised whenever the motion that a preset, seed and coupling give changes, so that an
+# experiment folder does not reuse data (and runs trained on it) from an earlier generator. 1: the files of
+# before (no version recorded); 2: the receiver's own clock at coupling < 1 (2026-12-18).
+GENERATOR_VERSION = 2
+
+
+def generator_settings(preset: str, seed: int, coupling: float) -> dict:
+    """What SETTINGS_NAME records of a generated dataset: generator, version, preset, seed, coupling."""
+    return {"generator": "kinpred synth", "version": GENERATOR_VERSION, "preset": preset, "seed": seed,
+            "coupling": coupling}
 
 
 @dataclass(frozen=True)
@@ -216,7 +226,7 @@ def generate_dataset(out_dir: str | Path, preset: str, seed: int = 0, progress: 
         takes = [write_take(out_dir, spec, subjects, seed, coupling)
                  for spec in tqdm(specs, desc=f"synth {preset}", unit="take", disable=not progress)]
     write_manifest(out_dir / "manifest.csv", takes)
-    settings = {"generator": "kinpred synth", "preset": preset, "seed": seed, "coupling": coupling}
+    settings = generator_settings(preset, seed, coupling)
     (out_dir / SETTINGS_NAME).write_text(json.dumps(settings, indent=1) + "\n")
     return takes
 
