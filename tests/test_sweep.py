@@ -67,7 +67,8 @@ def test_a_sweep_refuses_data_of_another_generator_version_and_keeps_it(tmp_path
     stamp = (data / "manifest.csv").stat().st_mtime_ns
     assert main(["experiment", "--plan", str(plan_path), "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and str(data / "synth.json") in error[0] and f"version None (wanted {GENERATOR_VERSION})" in error[0]
+    assert len(error) == 1 and str(data / "synth.json") in error[0]
+    assert f"version None (wanted {GENERATOR_VERSION})" in error[0]
     assert (data / "manifest.csv").stat().st_mtime_ns == stamp and not (tmp_path / "out" / "c0").exists()
 
 

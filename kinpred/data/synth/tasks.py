@@ -71,7 +71,7 @@ class Timeline:
     follow_time_constant: float
     release: float          # np.inf: the caregiver keeps holding
     end: float
-    receiver_prepare: float  # the receiver's own wait after contact, which it keeps to where it follows no pull
+    receiver_prepare: float  # the receiver's own wait after contact, kept where it follows no pull (coupling < 1)
 
     @property
     def contact(self) -> float:
@@ -115,7 +115,8 @@ class Couple:
     times: np.ndarray
     reach: np.ndarray       # caregiver's hands: 0 at rest, 1 on the contact points
     drive: np.ndarray       # caregiver's pull, 0 -> 1
-    progress: np.ndarray    # receiver's movement, 0 -> 1, follows the drive after the delay (coupling >= 1)
+    progress: np.ndarray    # receiver's movement, 0 -> 1, follows the drive after the delay (below coupling 1
+                            # partly its own clock)
     engage: np.ndarray      # receiver's hands: 0 at rest, 1 holding the caregiver
     contact_frame: int
 
