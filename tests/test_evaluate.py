@@ -147,6 +147,7 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         'name = "x"\n[[entries]]\nname = "a"\nconfig = "missing.toml"\n': "not found",
         'name = "x"\n': "no [[entries]]",
         'name = "x"\nmirror = 1.5\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.mirror must be in [0, 1]",
+        'name = "x"\nepochs = 0\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.epochs must be at least 1",
     }
     for number, (text, message) in enumerate(cases.items()):
         plan = _write_plan(tmp_path / f"plan{number}.toml", text)

@@ -162,13 +162,23 @@ def load_plan(path: str | Path) -> Plan:
             raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
-    if "mirror" in document:
-        if not 0.0 <= document["mirror"] <= 1.0:
-            raise KinpredError(f"plan.mirror must be in [0, 1], got {document['mirror']!r}", path=path)
-        document["mirror"] = float(document["mirror"])
+    _check_overrides(document, path)
     if "name" not in document:
         document["name"] = path.stem
     return Plan(entries=entries, protocol=protocol, path=path, **document)
+
+
+def _check_overrides(document: dict, path: Path) -> None:
+    """Each run-config key the plan sets (PLAN_OVERRIDES) within the range a run config allows; mirror as a float."""
+    from kinpred.training.config import range_violation
+
+    for section, key in PLAN_OVERRIDES:
+        must = range_violation(section, key, document[key]) if key in document else None
+        if must is not None:
+            raise KinpredError(f"plan.{key} must be {must} (it sets every run's {section}.{key}), "
+                               f"got {document[key]!r}", path=path)
+    if "mirror" in document:
+        document["mirror"] = float(document["mirror"])
 
 
 def evaluation_protocol(plan: Plan):

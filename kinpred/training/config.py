@@ -161,6 +161,13 @@ _RANGES = {
 }
 
 
+def range_violation(section: str, key: str, value) -> str | None:
+    """What ``value`` of ``section.key`` must be where it is out of its range (``_RANGES``); None where it is in
+    range or the key has none."""
+    rule = _RANGES.get((section, key))
+    return None if rule is None or rule[0](value) else rule[1]
+
+
 def dataclass_from_dict(cls, values: dict, section: str, path: Path):
     """An instance of the dataclass ``cls`` from a TOML table; unknown keys, bad types and values out of
     their range (``_RANGES``) raise."""
