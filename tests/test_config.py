@@ -66,6 +66,7 @@ def test_none_values_are_left_out_and_load_as_none(tmp_path):
     ('[train]\nmilestones = [0.9, 0.5]\n', "train.milestones must be increasing"),
     ('[representation]\nname = "euler"\n', "representation.name must be one of"),
     ('[representation]\nrotations = "global"\n', "representation.rotations: the position representation"),
+    ('[representation]\njoint_positions = true\n', "representation.joint_positions: the position representation"),
     ('[representation]\nname = "rot6d"\nrotations = "world"\n', "representation.rotations must be one of"),
     ('[sample]\nsampler = "plms"\n', "sample.sampler must be one of"),
     ('[data]\nmax_train_windows = 1.5\n', "data.max_train_windows must be int"),

@@ -142,6 +142,43 @@ def test_feature_sizes_and_token_slices():
 
 
 @pytest.mark.parametrize("name", ANGLE_NAMES)
+@pytest.mark.parametrize("rotations", ("local", "global"))
+def test_joint_positions_join_each_token_and_decoding_reads_the_rotations(name, rotations, walk):
+    """joint_positions: token j (j > 0) is the token without them followed by p_j − p_pelvis (from the state's
+    positions, the reference FK's on the walk); sizes by hand (HHI rot6d: 3 + 6 + 20 × 9 = 189); decoding gives
+    the state back, and position features set to noise change nothing."""
+    for parents, state in ((HHI_PARENTS, random_state(np.random.default_rng(4))), walk):
+        plain = get_representation(name, parents, rotations=rotations)
+        representation = get_representation(name, parents, rotations=rotations, joint_positions=True)
+        k, joints = {"rotmat": 9, "rot6d": 6, "quat": 4}[name], len(parents)
+        assert representation.dim == 3 + k + (joints - 1) * (k + 3)
+        if parents == HHI_PARENTS and name == "rot6d":
+            assert representation.dim == 189
+        features, expected = representation.encode(state), plain.encode(state)
+        relative = (state.positions[..., 1:, :] - state.positions[..., :1, :]).numpy()
+        assert representation.token_slices[0] == plain.token_slices[0] == slice(0, 3 + k)
+        for j, (token, plain_token) in enumerate(zip(representation.token_slices, plain.token_slices)):
+            np.testing.assert_array_equal(features[..., token][..., :plain_token.stop - plain_token.start].numpy(),
+                                          expected[..., plain_token].numpy())
+            if j:
+                assert token.stop - token.start == k + 3
+                np.testing.assert_allclose(features[..., token][..., k:].numpy(), relative[..., j - 1, :],
+                                           atol=1e-12)
+        noisy = features.clone()
+        for token in representation.token_slices[1:]:
+            noisy[..., token.stop - 3:token.stop] = torch.randn_like(noisy[..., token.stop - 3:token.stop])
+        assert_same_state(representation.decode(noisy, state.offsets), state)
+        floor = representation.feature_floor
+        assert floor[:3].eq(1e-3).all() and floor[3:3 + k].eq(1e-2).all()
+        np.testing.assert_allclose(floor[representation.token_slices[1]].numpy(), [1e-2] * k + [1e-3] * 3)
+
+
+def test_joint_positions_are_refused_for_positions():
+    with pytest.raises(KinpredError, match="joint_positions: the position representation"):
+        get_representation("position", joint_positions=True)
+
+
+@pytest.mark.parametrize("name", ANGLE_NAMES)
 @pytest.mark.parametrize("projection", PROJECTIONS)
 @pytest.mark.parametrize("rotations", ("local", "global"))
 def test_noisy_and_zero_features_decode_to_rotations_with_exact_link_lengths(name, projection, rotations):

@@ -367,15 +367,19 @@ def test_log_keeps_validation_columns_on_epochs_without_validation(tmp_path):
     assert math.isfinite(float(rows[1]["val_mpjpe_cr_mm"]))
 
 
-@pytest.mark.parametrize("rotations, label", [("local", "rot6d"), ("global", "rot6d global")])
-def test_evaluation_rows_and_reports_name_the_rotations_frame(tiny_dataset, tmp_path, capsys, rotations, label):
-    # two 6D runs that differ only in the frame of their rotations must be told apart in results and reports
+@pytest.mark.parametrize("rotations, joint_positions, label", [
+    ("local", False, "rot6d"), ("global", False, "rot6d global"), ("global", True, "rot6d global + positions")])
+def test_evaluation_rows_and_reports_name_the_representation_options(tiny_dataset, tmp_path, capsys, rotations,
+                                                                     joint_positions, label):
+    # 6D runs that differ only in the frame of their rotations or in joint positions beside them must be told
+    # apart in results and reports
     import json
 
     from kinpred.cli import main
 
     config = tmp_path / "tiny.toml"
-    config.write_text(TINY_RUN.replace('name = "rot6d"', f'name = "rot6d"\nrotations = "{rotations}"'))
+    options = f'rotations = "{rotations}"\njoint_positions = {str(joint_positions).lower()}'
+    config.write_text(TINY_RUN.replace('name = "rot6d"', f'name = "rot6d"\n{options}'))
     run, out = tmp_path / "run", tmp_path / "row.json"
     assert main(["train", "--config", str(config), "--data", str(tiny_dataset), "--out", str(run),
                  "--device", "cpu", "--no-progress"]) == 0
@@ -383,7 +387,7 @@ def test_evaluation_rows_and_reports_name_the_rotations_frame(tiny_dataset, tmp_
     assert main(["evaluate", "--run", str(run), "--data", str(tiny_dataset), "--max-windows", "4",
                  "--out", str(out)]) == 0
     row = json.loads(out.read_text())
-    assert (row["representation"], row["rotations"]) == ("rot6d", rotations)
+    assert (row["representation"], row["rotations"], row["joint_positions"]) == ("rot6d", rotations, joint_positions)
     assert f"[{label}] on test" in capsys.readouterr().out
     assert main(["evaluate", "--baseline", "zero_vel", "--data", str(tiny_dataset), "--max-windows", "4",
                  "--out", str(out)]) == 0

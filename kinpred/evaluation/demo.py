@@ -136,7 +136,8 @@ def export_section(example: ExampleWindow, data_dir: Path, out_dir: Path) -> str
     header = ["agent", "subject", "files", "IK-fitted", "replay vs prediction, max (mm)", "replay consistent",
               "fit within tolerance", "DOFs outside the limits", "joints over the velocity limit"]
     at_s = (example.start + observed) / example.windows.protocol.fps
-    representation = representation_label(example.run.representation, example.run.rotations)
+    representation = representation_label(example.run.representation, example.run.rotations,
+                                          example.run.joint_positions)
     return (f"## Export: a prediction as URDF joint trajectories\n\n{example.entry.name} "
             f"({representation}) predicted the second after {at_s:.2f} s of take {take.pair} "
             f"{take.take} ({take.maneuver}); both agents were exported with `kinpred.export.export_prediction` "

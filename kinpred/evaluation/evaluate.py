@@ -238,6 +238,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
         "model": run.name,
         "representation": run.representation,
         "rotations": run.rotations,
+        "joint_positions": run.joint_positions,
         "split": split,
         "samples": samples,
         "aggregate": aggregate,

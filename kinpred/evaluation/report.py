@@ -104,8 +104,9 @@ def is_angle_row(row: dict) -> bool:
 
 
 def row_representation(row: dict) -> str:
-    """The row's representation as the report names it (rows written before the "rotations" key: local)."""
-    return representation_label(row["representation"], row.get("rotations"))
+    """The row's representation as the report names it (rows written before the "rotations" or the
+    "joint_positions" key: local, without)."""
+    return representation_label(row["representation"], row.get("rotations"), row.get("joint_positions", False))
 
 
 def findings(rows: Sequence[dict]) -> list[Finding]:

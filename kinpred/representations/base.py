@@ -28,6 +28,7 @@ class Representation(ABC):
     name: str
     is_angle: bool
     rotations: str | None  # the frame of angle features' rotations ("local" or "global"); None for positions
+    joint_positions: bool  # whether angle features hold each joint's position too; False for positions
 
     def __init__(self, parents: Sequence[int]):
         self.parents = tuple(int(p) for p in parents)

@@ -18,6 +18,7 @@ class PositionRepresentation(Representation):
     name = "position"
     is_angle = False
     rotations = None
+    joint_positions = False
 
     @property
     def token_slices(self) -> tuple[slice, ...]:

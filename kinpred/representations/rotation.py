@@ -66,7 +66,10 @@ ROTATION_FRAMES = ("local", "global")
 class RotationRepresentation(Representation):
     """Features per frame: root token = root translation (3) + root rotation (k), then k per other joint.
 
-    k = 9 (rotmat), 6 (rot6d) or 4 (quat). ``rotations``: each joint's rotation relative to its parent
+    k = 9 (rotmat), 6 (rot6d) or 4 (quat). With ``joint_positions`` each other joint's token also holds its
+    position relative to the pelvis (3, as the position representation's), after its rotation: a model then
+    sees where every joint (the partner's hands, its trunk) is without composing the FK itself. Decoding reads
+    the rotations only. ``rotations``: each joint's rotation relative to its parent
     ("local", the BVH's and the URDF's joint angles) or in the frame the features are in ("global": R_parent ·
     R_local down the tree, so a hand that keeps its orientation while the trunk leans keeps its features).
     Decoding projects every rotation onto SO(3) (``projection``: "svd" or "gram_schmidt"; quaternions are
@@ -76,7 +79,8 @@ class RotationRepresentation(Representation):
 
     is_angle = True
 
-    def __init__(self, parents: Sequence[int], encoding: str, projection: str = "svd", rotations: str = "local"):
+    def __init__(self, parents: Sequence[int], encoding: str, projection: str = "svd", rotations: str = "local",
+                 joint_positions: bool = False):
         super().__init__(parents)
         if encoding not in ROTATION_ENCODINGS:
             raise KinpredError(f"unknown rotation encoding {encoding!r}; "
@@ -86,18 +90,24 @@ class RotationRepresentation(Representation):
         self.encoding = ROTATION_ENCODINGS[encoding]
         self.projection = check_projection(projection)
         self.rotations = rotations
+        self.joint_positions = joint_positions
         self.name = encoding
+        k = self.encoding.size
+        # where each joint's k rotation features are, joint by joint (J·k,)
+        self._rotation_index = torch.cat([torch.arange(s.start + 3 * (j == 0), s.start + 3 * (j == 0) + k)
+                                          for j, s in enumerate(self.token_slices)])
 
     @property
     def token_slices(self) -> tuple[slice, ...]:
-        k = self.encoding.size
-        return (slice(0, 3 + k),) + tuple(slice(3 + k * j, 3 + k * (j + 1)) for j in range(1, self.num_joints))
+        k, p = self.encoding.size, 3 * self.joint_positions
+        return (slice(0, 3 + k),) + tuple(slice(3 + k + (k + p) * (j - 1), 3 + (k + p) * j + k)
+                                          for j in range(1, self.num_joints))
 
     @property
     def feature_floor(self) -> torch.Tensor:
-        """(dim,) 1 mm for the root translation, 0.01 for every rotation entry."""
-        floor = torch.full((self.dim,), ROTATION_FLOOR)
-        floor[:3] = POSITION_FLOOR_M
+        """(dim,) 1 mm for the root translation (and joint positions), 0.01 for every rotation entry."""
+        floor = torch.full((self.dim,), POSITION_FLOOR_M)
+        floor[self._rotation_index] = ROTATION_FLOOR
         return floor
 
     def encode(self, state: AgentState) -> torch.Tensor:
@@ -109,12 +119,17 @@ class RotationRepresentation(Representation):
         if self.rotations == "global":
             rotations = self.fk.transforms(rotations, state.offsets[..., None, :, :], state.root_translation)[0]
         features = self.encoding.to_features(rotations)
-        return torch.cat((state.root_translation, features.flatten(-2)), dim=-1)
+        if not self.joint_positions:
+            return torch.cat((state.root_translation, features.flatten(-2)), dim=-1)
+        relative = state.positions[..., 1:, :] - state.positions[..., :1, :]
+        joints = torch.cat((features[..., 1:, :], relative), dim=-1)                 # (..., T, J-1, k+3)
+        return torch.cat((state.root_translation, features[..., 0, :], joints.flatten(-2)), dim=-1)
 
     def decode(self, features: torch.Tensor, offsets: torch.Tensor) -> AgentState:
         self._check_features(features, offsets)
         root_translation = features[..., :3]
-        encoded = features[..., 3:].unflatten(-1, (self.num_joints, self.encoding.size))
+        encoded = features[..., self._rotation_index.to(features.device) if self.joint_positions else slice(3, None)]
+        encoded = encoded.unflatten(-1, (self.num_joints, self.encoding.size))
         rotations = self.encoding.from_features(encoded, self.projection)
         if self.rotations == "global":
             rotations = self.fk.local_rotations(rotations)

@@ -72,11 +72,14 @@ class DataConfig:
 @dataclass(frozen=True)
 class RepresentationConfig:
     """rotations (angle representations): each joint's rotation relative to its parent ("local") or in the
-    pair's canonical frame ("global"; kinpred.representations.RotationRepresentation)."""
+    pair's canonical frame ("global"); joint_positions (angle representations): the features also hold each
+    joint's pelvis-relative position, which the model sees and predicts beside the rotations, decoding reading
+    the rotations only (kinpred.representations.RotationRepresentation)."""
 
     name: Literal["position", "rotmat", "rot6d", "quat"] = "position"
     projection: Literal["svd", "gram_schmidt"] = "svd"
     rotations: Literal["local", "global"] = "local"
+    joint_positions: bool = False
 
 
 @dataclass(frozen=True)
@@ -181,7 +184,7 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
     """A RunConfig from a parsed TOML document (see the module docstring for the layout)."""
     from kinpred.losses import LossWeights
     from kinpred.models import MODEL_CONFIGS
-    from kinpred.representations import check_rotations
+    from kinpred.representations import check_angle_options
 
     path = Path(path)
     known = {"name", "seed", "model", "losses", *_SECTIONS}
@@ -192,9 +195,10 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
     sections = {s: dataclass_from_dict(typing.get_type_hints(RunConfig)[s], document.get(s, {}), s, path)
                 for s in _SECTIONS}
     try:
-        check_rotations(sections["representation"].name, sections["representation"].rotations)
+        representation = sections["representation"]
+        check_angle_options(representation.name, representation.rotations, representation.joint_positions)
     except KinpredError as error:
-        raise KinpredError(f"representation.rotations: {error.message}", path=path) from None
+        raise KinpredError(f"representation.{error.message}", path=path) from None
     model_table = dict(document.get("model", {}))
     model_name = model_table.pop("name", "idd")
     if model_name not in MODEL_CONFIGS:

@@ -97,6 +97,11 @@ class Run:
         return self.codec.representation.rotations
 
     @property
+    def joint_positions(self) -> bool:
+        """Whether an angle representation's features hold the joints' positions too (False for positions)."""
+        return self.codec.representation.joint_positions
+
+    @property
     def delay(self) -> int:
         """Frames the partner is observed longer under delayed coupling."""
         if self.delay_frames is not None:
@@ -165,7 +170,8 @@ def make_codec(representation: RepresentationConfig, parents, observed: int, age
     from kinpred.representations import PairCodec, get_representation
 
     return PairCodec(get_representation(representation.name, tuple(parents), representation.projection,
-                                        representation.rotations), observed, agents)
+                                        representation.rotations, representation.joint_positions),
+                     observed, agents)
 
 
 def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
