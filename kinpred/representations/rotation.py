@@ -66,15 +66,16 @@ ROTATION_FRAMES = ("local", "global")
 class RotationRepresentation(Representation):
     """Features per frame: root token = root translation (3) + root rotation (k), then k per other joint.
 
-    k = 9 (rotmat), 6 (rot6d) or 4 (quat). With ``joint_positions`` each other joint's token also holds its
-    position relative to the pelvis (3, as the position representation's), after its rotation: a model then
-    sees where every joint (the partner's hands, its trunk) is without composing the FK itself. Decoding reads
-    the rotations only. ``rotations``: each joint's rotation relative to its parent
+    k = 9 (rotmat), 6 (rot6d) or 4 (quat). ``rotations``: each joint's rotation relative to its parent
     ("local", the BVH's and the URDF's joint angles) or in the frame the features are in ("global": R_parent ·
     R_local down the tree, so a hand that keeps its orientation while the trunk leans keeps its features).
-    Decoding projects every rotation onto SO(3) (``projection``: "svd" or "gram_schmidt"; quaternions are
-    normalized), takes global ones back to local (R_parentᵀ R_joint, exact on SO(3)) and computes positions by
-    FK with the subject's offsets, so decoded link lengths equal the offsets' exactly.
+    With ``joint_positions`` each other joint's token holds, after its rotation, its position relative to the
+    pelvis (3, as the position representation's): a model then sees where every joint (the partner's hands,
+    its trunk) is without composing the FK itself.
+    Decoding reads the rotations only: it projects every rotation onto SO(3) (``projection``: "svd" or
+    "gram_schmidt"; quaternions are normalized), takes global ones back to local (R_parentᵀ R_joint, exact on
+    SO(3)) and computes positions by FK with the subject's offsets, so decoded link lengths equal the offsets'
+    exactly.
     """
 
     is_angle = True
@@ -99,9 +100,10 @@ class RotationRepresentation(Representation):
 
     @property
     def token_slices(self) -> tuple[slice, ...]:
-        k, p = self.encoding.size, 3 * self.joint_positions
-        return (slice(0, 3 + k),) + tuple(slice(3 + k + (k + p) * (j - 1), 3 + (k + p) * j + k)
-                                          for j in range(1, self.num_joints))
+        k = self.encoding.size
+        width = k + 3 * self.joint_positions                    # a non-root token: rotation (+ position)
+        starts = [3 + k + width * j for j in range(self.num_joints - 1)]
+        return (slice(0, 3 + k),) + tuple(slice(start, start + width) for start in starts)
 
     @property
     def feature_floor(self) -> torch.Tensor:
