@@ -44,7 +44,7 @@ def test_demo_on_tiny_data_writes_report_export_and_measured_findings(tmp_path, 
     assert budget["Zero-Vel"] == ["–", "–"]
     for name in ("siMLPe", "IDD positions", "IDD 6D + FK"):
         assert budget[name][0] == "1" and float(budget[name][1]) >= 0, budget[name]
-    assert any(f.statement.startswith("IDD 6D + FK (rot6d global) keeps link lengths") and f.holds
+    assert any(f.statement.startswith("IDD 6D + FK (rot6d global + positions) keeps link lengths") and f.holds
                for f in outcome.findings)
     # The export table: pinocchio's replay of each exported CSV against the model's prediction, in mm.
     gaps = [float(gap) for gap in re.findall(r"\| (?:CG|CR) \|.*\| no \| ([0-9.e+-]+) \| yes \|", text)]
