@@ -93,23 +93,28 @@ class RotationRepresentation(Representation):
         self.rotations = rotations
         self.joint_positions = joint_positions
         self.name = encoding
-        k = self.encoding.size
-        # where each joint's k rotation features are, joint by joint (J·k,)
-        self._rotation_index = torch.cat([torch.arange(s.start + 3 * (j == 0), s.start + 3 * (j == 0) + k)
-                                          for j, s in enumerate(self.token_slices)])
+
+    @property
+    def _token_width(self) -> int:
+        """Features of a non-root token: its rotation (+ its position)."""
+        return self.encoding.size + 3 * self.joint_positions
 
     @property
     def token_slices(self) -> tuple[slice, ...]:
-        k = self.encoding.size
-        width = k + 3 * self.joint_positions                    # a non-root token: rotation (+ position)
+        k, width = self.encoding.size, self._token_width
         starts = [3 + k + width * j for j in range(self.num_joints - 1)]
         return (slice(0, 3 + k),) + tuple(slice(start, start + width) for start in starts)
+
+    def _non_root_tokens(self, features: torch.Tensor) -> torch.Tensor:
+        """(..., J-1, width) view of the non-root tokens of features (..., dim)."""
+        return features[..., 3 + self.encoding.size:].unflatten(-1, (self.num_joints - 1, self._token_width))
 
     @property
     def feature_floor(self) -> torch.Tensor:
         """(dim,) 1 mm for the root translation (and joint positions), 0.01 for every rotation entry."""
-        floor = torch.full((self.dim,), POSITION_FLOOR_M)
-        floor[self._rotation_index] = ROTATION_FLOOR
+        k, floor = self.encoding.size, torch.full((self.dim,), POSITION_FLOOR_M)
+        floor[3:3 + k] = ROTATION_FLOOR
+        self._non_root_tokens(floor)[:, :k] = ROTATION_FLOOR
         return floor
 
     def encode(self, state: AgentState) -> torch.Tensor:
@@ -120,18 +125,17 @@ class RotationRepresentation(Representation):
         rotations = state.local_rotations
         if self.rotations == "global":
             rotations = self.fk.transforms(rotations, state.offsets[..., None, :, :], state.root_translation)[0]
-        features = self.encoding.to_features(rotations)
-        if not self.joint_positions:
-            return torch.cat((state.root_translation, features.flatten(-2)), dim=-1)
-        relative = state.positions[..., 1:, :] - state.positions[..., :1, :]
-        joints = torch.cat((features[..., 1:, :], relative), dim=-1)                 # (..., T, J-1, k+3)
-        return torch.cat((state.root_translation, features[..., 0, :], joints.flatten(-2)), dim=-1)
+        features = self.encoding.to_features(rotations)                            # (..., T, J, k)
+        tokens = features[..., 1:, :]
+        if self.joint_positions:
+            tokens = torch.cat((tokens, state.positions[..., 1:, :] - state.positions[..., :1, :]), dim=-1)
+        return torch.cat((state.root_translation, features[..., 0, :], tokens.flatten(-2)), dim=-1)
 
     def decode(self, features: torch.Tensor, offsets: torch.Tensor) -> AgentState:
         self._check_features(features, offsets)
         root_translation = features[..., :3]
-        encoded = features[..., self._rotation_index.to(features.device) if self.joint_positions else slice(3, None)]
-        encoded = encoded.unflatten(-1, (self.num_joints, self.encoding.size))
+        k = self.encoding.size
+        encoded = torch.cat((features[..., None, 3:3 + k], self._non_root_tokens(features)[..., :k]), dim=-2)
         rotations = self.encoding.from_features(encoded, self.projection)
         if self.rotations == "global":
             rotations = self.fk.local_rotations(rotations)
