@@ -61,6 +61,13 @@ def convert(value, hint, where: str, path: Path):
     raise KinpredError(f"{where}: unsupported config type {_type_name(hint)}", path=path)
 
 
+def range_violation(ranges: dict, section: str, key: str, value) -> str | None:
+    """What ``value`` of ``section.key`` must be where ``ranges`` ((section, key) -> (predicate, what the value
+    must be)) holds a rule it breaks; None where it is in range or the key has no rule."""
+    rule = ranges.get((section, key))
+    return None if rule is None or rule[0](value) else rule[1]
+
+
 def typed_dataclass(cls, values: dict, section: str, path: Path, ranges: dict | None = None):
     """An instance of the dataclass ``cls`` from a TOML table; unknown keys and bad types raise.
 
@@ -75,9 +82,9 @@ def typed_dataclass(cls, values: dict, section: str, path: Path, ranges: dict | 
     kwargs = {}
     for key, value in values.items():
         converted = convert(value, hints[key], f"{section}.{key}", path)
-        check = (ranges or {}).get((section, key))
-        if check is not None and not check[0](converted):
-            raise KinpredError(f"{section}.{key} must be {check[1]}, got {value!r}", path=path)
+        must = range_violation(ranges or {}, section, key, converted)
+        if must is not None:
+            raise KinpredError(f"{section}.{key} must be {must}, got {value!r}", path=path)
         kwargs[key] = converted
     try:
         return cls(**kwargs)

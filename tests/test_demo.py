@@ -72,15 +72,33 @@ def test_demo_cli_rejects_an_unknown_preset_in_one_line(tmp_path, capsys):
     assert len(error) == 1 and "huge" in error[-1]
 
 
-def test_demo_refuses_a_folder_of_other_data_or_of_an_earlier_generator(tmp_path, capsys):
-    """A folder is marked for its preset, seed and generator version; a demo with any of them other is refused
-    before anything is generated or trained there, in one line."""
+def test_demo_refuses_data_of_other_settings_foreign_data_and_runs_without_data(tmp_path, capsys):
+    """The demo's data folder records its preset, seed, coupling and generator version (synth.json); a demo
+    whose settings differ, a dataset kinpred synth did not write and runs left without their data are refused
+    before anything is generated or trained there, in one line naming the file or folder."""
+    from kinpred.data.synth.dataset import GENERATOR_VERSION
+
     out = tmp_path / "demo"
-    out.mkdir()
-    for marker, named in (({"preset": "tiny", "seed": 0}, "generator version 1"),  # before versions were kept
-                          ({"preset": "demo", "seed": 3, "generator_version": 2}, "seed 3")):
-        (out / "demo.json").write_text(json.dumps(marker))
+    data = out / "data"
+    data.mkdir(parents=True)
+    settings = {"generator": "kinpred synth", "version": GENERATOR_VERSION, "preset": "tiny", "seed": 0,
+                "coupling": 1.0}
+    earlier = {key: value for key, value in settings.items() if key != "version"}  # before versions were kept
+    for written, named in ((earlier, f"version None (wanted {GENERATOR_VERSION})"),
+                           ({**settings, "seed": 3}, "seed 3 (wanted 0)")):
+        (data / "synth.json").write_text(json.dumps(written))
         assert main(["demo", "--out", str(out), "--preset", "tiny"]) == 2
         error = capsys.readouterr().err.strip().splitlines()
-        assert len(error) == 1 and named in error[0] and str(out) in error[0]
-        assert sorted(path.name for path in out.iterdir()) == ["demo.json"]
+        assert len(error) == 1 and named in error[0] and str(data / "synth.json") in error[0]
+        assert sorted(path.name for path in out.rglob("*")) == ["data", "synth.json"]
+    (data / "synth.json").unlink()
+    (data / "manifest.csv").write_text("task,maneuver\n")
+    assert main(["demo", "--out", str(out), "--preset", "tiny"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "without synth.json" in error[0] and str(data) in error[0]
+    (data / "manifest.csv").unlink()
+    (out / "runs").mkdir()
+    assert main(["demo", "--out", str(out), "--preset", "tiny"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "not their data" in error[0] and str(out) in error[0]
+    assert sorted(path.name for path in out.rglob("*")) == ["data", "runs"]

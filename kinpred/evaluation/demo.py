@@ -14,16 +14,15 @@ Each stage reuses what an earlier demo left in ``<out>`` (the data, finished run
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from kinpred.data.index import MANIFEST_NAME
-from kinpred.data.synth import PRESETS, generate_dataset
-from kinpred.data.synth.dataset import GENERATOR_VERSION
+from kinpred.choices import DEFAULT_COUPLING
+from kinpred.data.synth import PRESETS
+from kinpred.data.synth.dataset import SETTINGS_NAME, claim_dataset, read_settings
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
@@ -63,28 +62,15 @@ def _stage(number: int, text: str, progress: bool) -> None:
         print(f"[demo {number}/5] {text}", flush=True)
 
 
-def claim_out_dir(out_dir: Path, preset: str, seed: int) -> None:
-    """Mark ``out_dir`` as a demo of (preset, seed, the generator's version) in ``demo.json``, so that a later
-    demo with other data never reuses its dataset or runs; a folder marked for other data is an error."""
-    marker = out_dir / "demo.json"
-    wanted = {"preset": preset, "seed": seed, "generator_version": GENERATOR_VERSION}
-    if marker.is_file():
-        found = json.loads(marker.read_text())
-        if found != wanted:
-            raise KinpredError(f"this folder holds the demo of preset {found.get('preset')!r}, seed "
-                               f"{found.get('seed')}, generator version {found.get('generator_version', 1)} "
-                               f"(this kinpred: {GENERATOR_VERSION}); choose another --out or remove it",
-                               path=out_dir)
-        return
-    out_dir.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps(wanted) + "\n")
-
-
-def demo_dataset(data_dir: Path, preset: str, seed: int, progress: bool) -> Path:
-    """The generated dataset at ``data_dir``, generated unless an earlier demo left one there."""
-    if not (data_dir / MANIFEST_NAME).is_file():
-        generate_dataset(data_dir, preset, seed=seed, progress=progress)
-    return data_dir
+def demo_dataset(out_dir: Path, preset: str, seed: int, progress: bool) -> Path:
+    """``<out>/data``: the preset generated at the default coupling unless an earlier demo left it there
+    (:func:`kinpred.data.synth.dataset.claim_dataset`: data generated otherwise are an error). Runs without
+    their data are an error too, since they would be reused on data they were not trained on."""
+    data_dir = out_dir / "data"
+    if (out_dir / "runs").is_dir() and read_settings(data_dir) is None:
+        raise KinpredError(f"holds demo runs but not their data ({data_dir / SETTINGS_NAME} is missing); choose "
+                           "another --out or remove the folder", path=out_dir)
+    return claim_dataset(data_dir, preset, seed, DEFAULT_COUPLING, progress)
 
 
 def _single(state: AgentState) -> AgentState:
@@ -162,10 +148,9 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
     plan = dataclasses.replace(plan, seed=settings.seed, **overrides)
     if settings.preset not in PRESETS:
         raise KinpredError(f"unknown preset {settings.preset!r}; expected one of {', '.join(PRESETS)}")
-    claim_out_dir(out_dir, settings.preset, settings.seed)
     _stage(1, f"dataset: generating preset {settings.preset!r} into {out_dir / 'data'} (reused if present)",
            progress)
-    data_dir = demo_dataset(out_dir / "data", settings.preset, settings.seed, progress)
+    data_dir = demo_dataset(out_dir, settings.preset, settings.seed, progress)
     generated_s = time.perf_counter() - started
     _stage(2, "training (finished runs are reused) and evaluating", progress)
     results = run_plan(plan, data_dir, out_dir, settings.device, progress)

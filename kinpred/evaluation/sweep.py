@@ -51,22 +51,10 @@ def checked_sweep(table: dict, path: Path) -> dict:
 
 
 def coupling_dataset(root: Path, preset: str, coupling: float, seed: int, progress: bool) -> Path:
-    """``root/c<C>``: the preset generated at ``coupling``, generated now unless already there. A folder
-    generated with other settings or by another generator version is an error: the runs beside it were
-    trained on it."""
-    from kinpred.data.synth.dataset import (SETTINGS_NAME, generate_dataset, generator_settings,
-                                            read_settings)
+    """``root/c<C>``: the preset generated at ``coupling`` (:func:`kinpred.data.synth.dataset.claim_dataset`)."""
+    from kinpred.data.synth.dataset import claim_dataset
 
-    data_dir = root / f"c{coupling:g}"
-    wanted, found = generator_settings(preset, seed, coupling), read_settings(data_dir)
-    if found is None:
-        generate_dataset(data_dir, preset, seed=seed, progress=progress, coupling=coupling)
-    elif found != wanted:
-        differ = ", ".join(f"{key} {found.get(key)!r} (wanted {value!r})" for key, value in wanted.items()
-                           if found.get(key) != value)
-        raise KinpredError(f"holds data generated otherwise: {differ}; the runs beside it were trained on it, so "
-                           "choose another --out or remove the folder", path=data_dir / SETTINGS_NAME)
-    return data_dir
+    return claim_dataset(root / f"c{coupling:g}", preset, seed, coupling, progress)
 
 
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:

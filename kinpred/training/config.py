@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 from kinpred.errors import KinpredError
 from kinpred.toml_config import convert as _convert
+from kinpred.toml_config import range_violation as _range_violation
 from kinpred.toml_config import typed_dataclass
 
 REPRESENTATIONS = ("position", "rotmat", "rot6d", "quat")
@@ -167,8 +168,7 @@ _RANGES = {
 def range_violation(section: str, key: str, value) -> str | None:
     """What ``value`` of ``section.key`` must be where it is out of its range (``_RANGES``); None where it is in
     range or the key has none."""
-    rule = _RANGES.get((section, key))
-    return None if rule is None or rule[0](value) else rule[1]
+    return _range_violation(_RANGES, section, key, value)
 
 
 def dataclass_from_dict(cls, values: dict, section: str, path: Path):
