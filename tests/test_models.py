@@ -196,6 +196,37 @@ def test_a_gated_mean_path_tells_an_observed_frame_from_a_held_copy():
 def test_mean_path_width_below_one_is_refused():
     with pytest.raises(KinpredError, match="mean_path_width"):
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0, **TINY), D, SLICES, O, F)
+    with pytest.raises(KinpredError, match="mean_path_groups"):
+        build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=0, **TINY), D, SLICES, O, F)
+    with pytest.raises(KinpredError, match=r"temporal groups must be in \[1, 16\]"):   # A·D = 16 hidden features
+        build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=17, **TINY), D, SLICES, O, F)
+
+
+def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
+    """An MLP block with G groups: the features of group g (consecutive groups of nearly equal size, here 3, 3
+    and 2 of 8) are mapped over time by their own (T, T) matrix, computed by hand per feature; one group is
+    siMLPe's block, whose FC keeps nn.Linear's parameter names (runs saved before the groups still load)."""
+    from kinpred.models.simlpe import MLPBlock
+
+    features, frames = 8, 5
+    block = MLPBlock(features, frames, groups=3)
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        block.temporal_fc.weight.copy_(torch.randn(3, frames, frames, generator=g))
+        block.temporal_fc.bias.copy_(torch.randn(3, frames, generator=g))
+    x = torch.randn(2, features, frames, generator=g)
+    group_of = [0, 0, 0, 1, 1, 1, 2, 2]   # ⌊s·3 / 8⌋
+    weight, bias = block.temporal_fc.weight, block.temporal_fc.bias
+    by_hand = torch.stack([torch.stack([weight[group_of[s]] @ x[b, s] + bias[group_of[s]] for s in range(features)])
+                           for b in range(2)])
+    torch.testing.assert_close(block.temporal_fc(x), by_hand)
+    torch.testing.assert_close(block(x), x + block.norm(by_hand))
+    assert set(dict(MLPBlock(features, frames).named_parameters())) == {
+        "temporal_fc.weight", "temporal_fc.bias", "norm.scale", "norm.shift"}
+    grouped = build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=4, **TINY), D, SLICES, O, F)
+    shared = build_model("idd", IDDConfig.fast(mean_path_blocks=2, **TINY), D, SLICES, O, F)
+    grouped_count, shared_count = (sum(p.numel() for p in model.mean_path.parameters()) for model in (grouped, shared))
+    assert grouped_count - shared_count == 2 * 3 * (T * T + T)   # two blocks, three more (T, T) FCs each
 
 
 def _train(model, window, mask, loss_names, steps, lr, reported=None):

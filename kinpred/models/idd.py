@@ -62,6 +62,8 @@ class IDDConfig:
     mean_path_width: the mean path's hidden features per feature it predicts (kinpred.models.mean_path); TCD
     with 2 has a two-agent IDD's hidden width. mean_path_gated: its input holds observed values and held copies
     in separate channels (for delayed coupling, where a frame is observed for one agent and held for the other).
+    mean_path_groups: temporal FCs per mean-path block, one per group of its hidden features (1: siMLPe's one
+    shared FC; kinpred.models.mean_path).
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
@@ -93,6 +95,7 @@ class IDDConfig:
     mean_path_blocks: int = 0
     mean_path_width: int = 1
     mean_path_gated: bool = False
+    mean_path_groups: int = 1
     clip_x0: str = "range"
     diffusion_windows: int = 0
     mean_prior: str = "held"
@@ -119,6 +122,8 @@ class IDDConfig:
             raise KinpredError(f"idd: mean_path_blocks must be >= 0, got {self.mean_path_blocks}")
         if self.mean_path_width < 1:
             raise KinpredError(f"idd: mean_path_width must be >= 1, got {self.mean_path_width}")
+        if self.mean_path_groups < 1:
+            raise KinpredError(f"idd: mean_path_groups must be >= 1, got {self.mean_path_groups}")
         if self.condition_skip and self.time_basis == "future":
             raise KinpredError("idd: condition_skip and the mean path exclude each other")
         if self.diffusion_windows < 0 or (self.diffusion_windows and not self.mean_path_blocks):
@@ -346,7 +351,7 @@ class IDD(Predictor):
         self.mean_path = None
         if config.mean_path_blocks:
             self.mean_path = MeanPath(dim, frames, agents, config.mean_path_blocks, config.interaction,
-                                      config.mean_path_width, config.mean_path_gated)
+                                      config.mean_path_width, config.mean_path_gated, config.mean_path_groups)
             self.register_buffer("tokens", token_matrix(token_slices, dim), persistent=False)  # (D, K)
         self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
         # largest |x_0| per entry of the diffusion space seen in training: the sampler may clip x̂_0 to it

@@ -11,6 +11,8 @@ spatial FCs' output, what the blocks normalize over): TCD with width A has the h
 agents, the control that separates seeing the partner from having more hidden features. With ``gated``, the
 input holds an entry's observed value and its held copy in separate channels (x·m, x·(1 − m), m), so the
 near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds.
+With ``groups`` G > 1 each block's temporal FC is one per group of hidden features (siMLPe shares one over all),
+so that hidden features may extrapolate in time unlike one another (a trunk's rotation unlike a hand's position).
 It is fitted by siMLPe's published losses (``per_token_l2``: the mean per-joint L2 distance, and its velocity
 twin), and IDD's diffusion then models only what the mean misses. Any mask is supported (delayed coupling
 included): the mask is an input.
@@ -30,14 +32,14 @@ class MeanPath(nn.Module):
     (B, T, A, D) and the mask (B, T, A); zero at first."""
 
     def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True, width: int = 1,
-                 gated: bool = False):
+                 gated: bool = False, groups: int = 1):
         super().__init__()
         self.interaction, self.gated = interaction, gated
         seen = agents if interaction else 1
         features, hidden = seen * dim, width * seen * dim
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
         self.fc_in = nn.Linear(seen * ((2 if gated else 1) * dim + 1), hidden)
-        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames) for _ in range(blocks)))
+        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, groups) for _ in range(blocks)))
         self.fc_out = nn.Linear(hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
         nn.init.zeros_(self.fc_out.bias)

@@ -57,14 +57,38 @@ class SpatialLayerNorm(nn.Module):
         return (x - mean) / (var + self.eps).sqrt() * self.scale + self.shift
 
 
-class MLPBlock(nn.Module):
-    """x + LN_spatial(temporal FC(x)) on x (B, S, T); the FC starts near zero (xavier gain 1e-8)."""
+class GroupedTemporalFC(nn.Module):
+    """One temporal FC (T, T) per group of consecutive spatial features of x (B, S, T): ``groups`` groups whose
+    sizes differ by at most one (feature s is in group ⌊s·G / S⌋), each initialized as siMLPe's FC."""
 
-    def __init__(self, features: int, frames: int):
+    def __init__(self, features: int, frames: int, groups: int):
         super().__init__()
-        self.temporal_fc = nn.Linear(frames, frames)
-        nn.init.xavier_uniform_(self.temporal_fc.weight, gain=1e-8)
-        nn.init.zeros_(self.temporal_fc.bias)
+        self.weight = nn.Parameter(torch.empty(groups, frames, frames))
+        for weight in self.weight.data:
+            nn.init.xavier_uniform_(weight, gain=1e-8)
+        self.bias = nn.Parameter(torch.zeros(groups, frames))
+        self.register_buffer("group_of", torch.arange(features) * groups // features, persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.einsum("bst,sut->bsu", x, self.weight[self.group_of]) + self.bias[self.group_of]
+
+
+class MLPBlock(nn.Module):
+    """x + LN_spatial(temporal FC(x)) on x (B, S, T); the FC starts near zero (xavier gain 1e-8).
+
+    groups: 1 is siMLPe's block, one temporal FC shared by every spatial feature; G > 1 gives each of G groups
+    of features its own (:class:`GroupedTemporalFC`), so that features may extrapolate in time unlike others."""
+
+    def __init__(self, features: int, frames: int, groups: int = 1):
+        super().__init__()
+        if not 1 <= groups <= features:
+            raise KinpredError(f"temporal groups must be in [1, {features}] (the spatial features), got {groups}")
+        if groups == 1:
+            self.temporal_fc = nn.Linear(frames, frames)
+            nn.init.xavier_uniform_(self.temporal_fc.weight, gain=1e-8)
+            nn.init.zeros_(self.temporal_fc.bias)
+        else:
+            self.temporal_fc = GroupedTemporalFC(features, frames, groups)
         self.norm = SpatialLayerNorm(features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
