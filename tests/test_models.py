@@ -193,7 +193,7 @@ def test_a_gated_mean_path_tells_an_observed_frame_from_a_held_copy():
     assert (path(unobserved, mask) - base).abs().max() > 0.1
 
 
-def test_mean_path_width_below_one_is_refused():
+def test_mean_path_width_or_groups_out_of_range_is_refused():
     with pytest.raises(KinpredError, match="mean_path_width"):
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0, **TINY), D, SLICES, O, F)
     with pytest.raises(KinpredError, match="mean_path_groups"):
