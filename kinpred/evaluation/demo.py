@@ -22,7 +22,7 @@ import numpy as np
 
 from kinpred.choices import DEFAULT_COUPLING
 from kinpred.data.synth import PRESETS
-from kinpred.data.synth.dataset import SETTINGS_NAME, claim_dataset, read_settings
+from kinpred.data.synth.dataset import claim_dataset
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_example_window, run_plan, write_figures
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
@@ -64,13 +64,9 @@ def _stage(number: int, text: str, progress: bool) -> None:
 
 def demo_dataset(out_dir: Path, preset: str, seed: int, progress: bool) -> Path:
     """``<out>/data``: the preset generated at the default coupling unless an earlier demo left it there
-    (:func:`kinpred.data.synth.dataset.claim_dataset`: data generated otherwise are an error). Runs without
-    their data are an error too, since they would be reused on data they were not trained on."""
-    data_dir = out_dir / "data"
-    if (out_dir / "runs").is_dir() and read_settings(data_dir) is None:
-        raise KinpredError(f"holds demo runs but not their data ({data_dir / SETTINGS_NAME} is missing); choose "
-                           "another --out or remove the folder", path=out_dir)
-    return claim_dataset(data_dir, preset, seed, DEFAULT_COUPLING, progress)
+    (:func:`kinpred.data.synth.dataset.claim_dataset`: data generated otherwise, and the runs in ``<out>/runs``
+    without their data, are an error)."""
+    return claim_dataset(out_dir / "data", preset, seed, DEFAULT_COUPLING, progress, runs=out_dir / "runs")
 
 
 def _single(state: AgentState) -> AgentState:
