@@ -72,6 +72,18 @@ def test_a_sweep_refuses_data_of_another_generator_version_and_keeps_it(tmp_path
     assert (data / "manifest.csv").stat().st_mtime_ns == stamp and not (tmp_path / "out" / "c0").exists()
 
 
+def test_a_sweep_refuses_runs_left_without_their_data(tmp_path, capsys):
+    """Runs of one coupling whose generated data were removed would be reused on regenerated data."""
+    plan_path = tmp_path / "plan.toml"
+    plan_path.write_text(PLAN.replace("couplings = [0, 1.5]", "couplings = [0]"))
+    out = tmp_path / "out"
+    (out / "c0" / "runs" / "some-run").mkdir(parents=True)
+    assert main(["experiment", "--plan", str(plan_path), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "not their data" in error[0] and str(out / "c0") in error[0]
+    assert not (out / "data").exists() and sorted(path.name for path in out.rglob("*")) == ["c0", "runs", "some-run"]
+
+
 def test_sweep_table_errors_name_the_key(tmp_path):
     path = tmp_path / "plan.toml"
     path.write_text(PLAN.replace("couplings = [0, 1.5]", "couplings = [-1]"))

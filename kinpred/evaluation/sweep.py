@@ -50,11 +50,13 @@ def checked_sweep(table: dict, path: Path) -> dict:
             "data_seed": table.get("data_seed", 0)}
 
 
-def coupling_dataset(root: Path, preset: str, coupling: float, seed: int, progress: bool) -> Path:
-    """``root/c<C>``: the preset generated at ``coupling`` (:func:`kinpred.data.synth.dataset.claim_dataset`)."""
+def coupling_dataset(out_dir: Path, preset: str, coupling: float, seed: int, progress: bool) -> Path:
+    """``out_dir/data/c<C>``: the preset generated at ``coupling``, claimed for the runs trained on it in
+    ``out_dir/c<C>/runs`` (:func:`kinpred.data.synth.dataset.claim_dataset`)."""
     from kinpred.data.synth.dataset import claim_dataset
 
-    return claim_dataset(root / f"c{coupling:g}", preset, seed, coupling, progress)
+    return claim_dataset(out_dir / "data" / f"c{coupling:g}", preset, seed, coupling, progress,
+                         runs=out_dir / f"c{coupling:g}" / "runs")
 
 
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
@@ -80,8 +82,7 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
     out_dir = Path(out_dir)
     points = []
     for coupling in plan.sweep["couplings"]:
-        data_dir = coupling_dataset(out_dir / "data", plan.sweep["preset"], coupling, plan.sweep["data_seed"],
-                                    progress)
+        data_dir = coupling_dataset(out_dir, plan.sweep["preset"], coupling, plan.sweep["data_seed"], progress)
         results = run_plan(replace(plan, sweep={}), data_dir, out_dir / f"c{coupling:g}", device, progress)
         errors = partner_information(data_dir)
         points.append({"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors),
