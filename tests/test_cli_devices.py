@@ -71,3 +71,30 @@ def test_cpu_and_auto_run(capsys):
     for name in ("cpu", "auto"):
         code, err = run_cli(COMMANDS["bench fk"] + ["--device", name, "--json"], capsys)
         assert code == 0, err
+
+
+# The commands that train, evaluate or benchmark at scale also take --threads (torch's CPU threads).
+THREADED = ("train", "evaluate", "evaluate baseline", "experiment", "demo", "bench fk", "bench representations",
+            "bench train", "bench sample")
+
+
+@pytest.mark.parametrize("command", THREADED)
+def test_threads_below_one_are_one_line_before_any_file_is_read(command, capsys):
+    before = torch.get_num_threads()
+    try:
+        code, err = run_cli(COMMANDS[command] + ["--threads", "0"], capsys)
+    finally:
+        torch.set_num_threads(before)
+    assert code == 2, err
+    assert err.count("\n") == 1 and "--threads must be at least 1" in err, err
+
+
+@pytest.mark.parametrize("command", ("evaluate baseline", "experiment"))
+def test_threads_are_set_before_the_work(command, capsys):
+    before = torch.get_num_threads()
+    try:
+        code, err = run_cli(COMMANDS[command] + ["--threads", "1"], capsys)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    assert code == 2 and MISSING in err  # then the missing files are named, as without the option

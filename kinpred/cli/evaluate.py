@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 from kinpred.choices import AGGREGATES, BASELINES, EVALUATION_SPLITS
-from kinpred.cli.options import add_device_option
+from kinpred.cli.options import add_device_option, add_threads_option
 
 
 def register(subparsers) -> None:
@@ -32,13 +32,14 @@ def register(subparsers) -> None:
     parser.add_argument("--batch-size", type=int, default=256, help="windows per batch (default 256)")
     parser.add_argument("--seed", type=int, default=0, help="sampling noise and the random subset (default 0)")
     add_device_option(parser)
+    add_threads_option(parser)
     parser.add_argument("--out", type=Path, required=True, help="the JSON file to write")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     from kinpred.data import load_windows
-    from kinpred.devices import resolve_device
+    from kinpred.devices import resolve_device, set_torch_threads
     from kinpred.errors import KinpredError
     from kinpred.evaluation.evaluate import evaluate
     from kinpred.evaluation.experiment import evaluation_indices
@@ -47,6 +48,7 @@ def run(args) -> int:
 
     if args.samples < 1 or (args.steps is not None and args.steps < 1) or args.batch_size < 1:
         raise KinpredError("--samples, --steps and --batch-size must be at least 1")
+    set_torch_threads(args.threads)
     device = resolve_device(args.device)
     if args.run is not None:
         run_ = load_run(args.run, device=device)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kinpred.cli.options import add_device_option
+from kinpred.cli.options import add_device_option, add_threads_option
 
 
 def register(subparsers) -> None:
@@ -16,14 +16,16 @@ def register(subparsers) -> None:
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: runs/, results.json, plots/, report.md")
     add_device_option(parser)
+    add_threads_option(parser)
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from kinpred.devices import resolve_device
+    from kinpred.devices import resolve_device, set_torch_threads
     from kinpred.errors import KinpredError
     from kinpred.evaluation.experiment import load_plan, run_experiment
 
+    set_torch_threads(args.threads)
     device = str(resolve_device(args.device))
     plan = load_plan(args.plan)
     if plan.sweep:
