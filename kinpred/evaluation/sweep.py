@@ -50,15 +50,6 @@ def checked_sweep(table: dict, path: Path) -> dict:
             "data_seed": table.get("data_seed", 0)}
 
 
-def coupling_dataset(out_dir: Path, preset: str, coupling: float, seed: int, progress: bool) -> Path:
-    """``out_dir/data/c<C>``: the preset generated at ``coupling``, claimed for the runs trained on it in
-    ``out_dir/c<C>/runs`` (:func:`kinpred.data.synth.dataset.claim_dataset`)."""
-    from kinpred.data.synth.dataset import claim_dataset
-
-    return claim_dataset(out_dir / "data" / f"c{coupling:g}", preset, seed, coupling, progress,
-                         runs=out_dir / f"c{coupling:g}" / "runs")
-
-
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
     """{"<entry> / <compare>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each row
     with a compare."""
@@ -75,6 +66,7 @@ def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
 def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True) -> dict:
     """Generate, train, evaluate and probe at every coupling of ``plan.sweep``; write SWEEP_NAME and
     ``report.md`` under ``out_dir``; return {"couplings": [...], "points": [{coupling, ratios, probe}]}."""
+    from kinpred.data.synth.dataset import claim_dataset
     from kinpred.data.synth.probe import gains, partner_information
 
     if not plan.sweep:
@@ -82,8 +74,11 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
     out_dir = Path(out_dir)
     points = []
     for coupling in plan.sweep["couplings"]:
-        data_dir = coupling_dataset(out_dir, plan.sweep["preset"], coupling, plan.sweep["data_seed"], progress)
-        results = run_plan(replace(plan, sweep={}), data_dir, out_dir / f"c{coupling:g}", device, progress)
+        # <out>/data/c<C> holds the data, <out>/c<C> the plan's runs on it (claimed with them)
+        point_dir = out_dir / f"c{coupling:g}"
+        data_dir = claim_dataset(out_dir / "data" / point_dir.name, plan.sweep["preset"], plan.sweep["data_seed"],
+                                 coupling, progress, runs=point_dir / "runs")
+        results = run_plan(replace(plan, sweep={}), data_dir, point_dir, device, progress)
         errors = partner_information(data_dir)
         points.append({"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors),
                        "probe_mm": errors})
