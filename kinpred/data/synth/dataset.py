@@ -51,8 +51,9 @@ UNLISTED_PAIRS = ("MW-TK", "HS-AL")
 SETTINGS_NAME = "synth.json"
 # The generator's version, raised whenever the motion that a preset, seed and coupling give changes, so that an
 # experiment folder does not reuse data (and runs trained on it) from an earlier generator. 1: the files of
-# before (no version recorded); 2: the receiver's own clock at coupling < 1 (2026-12-18).
-GENERATOR_VERSION = 2
+# before (no version recorded); 2: the receiver's own clock at coupling < 1 (2026-12-18); 3: the receiver's
+# upper body responding to the caregiver's visible trunk, its own motion smaller (2026-12-22).
+GENERATOR_VERSION = 3
 
 
 def generator_settings(preset: str, seed: int, coupling: float) -> dict:

@@ -7,7 +7,9 @@ what pelvis-aligned MPJPE scores) from a few observed frames (PROBE_FRAMES befor
   hips, the floor point under its pelvis at the origin): its pelvis-relative joints and its pelvis path;
 - ``own+partner``: plus the partner's PARTNER_JOINTS (pelvis, trunk, head, hands) in the *agent's*
   canonical frame, i.e. where the partner stands and how it moves relative to the agent, the essence of
-  assistance (all 21 partner joints overfit: on the demo preset they made the test error 6-17% worse);
+  assistance (all 21 partner joints overfit: on the demo preset they made the test error 6-17% worse),
+  times how upright the agent is at its last observed frame (:func:`uprightness`: a lying agent's trunk
+  does not follow its partner, and one linear map cannot switch a response off without it);
 - ``own+delayed partner``: the partner seen ``delay_frames`` (0.5 s) longer, as the paper's delayed
   coupling: the partner's features also at PARTNER_FRAMES before its last visible frame;
 - ``own+partner future``: an oracle, the partner's joints also at FUTURE_FRAMES of the agent's future: the most
@@ -38,6 +40,7 @@ FUTURE_FRAMES = tuple(range(0, 24, 3))
 RIDGES = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 PROBES = ("own", "own+partner", "own+delayed partner", "own+partner future")
 _HIPS = (HHI_JOINT_NAMES.index("LeftUpLeg"), HHI_JOINT_NAMES.index("RightUpLeg"))
+_NECK = HHI_JOINT_NAMES.index("Neck")
 PARTNER_JOINTS = tuple(HHI_JOINT_NAMES.index(name) for name in ("Hips", "Spine1", "Neck", "Head", "LeftHand",
                                                                  "RightHand"))
 
@@ -63,6 +66,13 @@ def to_frame(positions: np.ndarray, rotation: np.ndarray, origin: np.ndarray) ->
     return np.einsum("bij,btkj->btki", rotation, positions - origin[:, None, None])
 
 
+def uprightness(positions: np.ndarray) -> np.ndarray:
+    """(B,) how upright poses (B, J, 3) are: the cosine of the pelvis-to-neck direction's angle from vertical,
+    clipped to [0, 1] (1 standing or sitting up, 0 lying)."""
+    trunk = positions[:, _NECK] - positions[:, 0]
+    return np.clip(trunk[:, 1] / np.maximum(np.linalg.norm(trunk, axis=-1), 1e-9), 0.0, 1.0)
+
+
 def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: int) -> dict:
     """Features and targets per agent from whole windows cg, cr (B, T, J, 3) in the world frame.
 
@@ -78,6 +88,7 @@ def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: 
     for name, agent, partner in (("CG", cg, cr), ("CR", cr, cg)):
         frame = canonical_frames(agent[:, observed - 1])
         mine, theirs = to_frame(agent, *frame), to_frame(partner[:, :, list(PARTNER_JOINTS)], *frame)
+        theirs = theirs * uprightness(agent[:, observed - 1])[:, None, None, None]
         relative = mine - mine[:, :, :1]
         out[name] = {
             "own": np.concatenate([relative[:, seen].reshape(len(agent), -1),

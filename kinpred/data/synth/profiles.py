@@ -43,14 +43,35 @@ def smooth_noise(rng: np.random.Generator, frames: int, fps: float, shape: tuple
     return smooth * np.sqrt(2.0 * np.sqrt(np.pi) * sigma)
 
 
+def delayed(signal: np.ndarray, fps: float, delay_s: float) -> np.ndarray:
+    """(F, ...) ``signal`` (F, ...) ``delay_s`` later, its first value held until then."""
+    shift = min(int(round(delay_s * fps)), len(signal))
+    return np.concatenate([np.repeat(signal[:1], shift, axis=0), signal[:len(signal) - shift]])
+
+
+def first_order_lag(signal: np.ndarray, fps: float, time_constant_s: float) -> np.ndarray:
+    """(F, ...) ``signal`` (F, ...) through a causal first-order lag of ``time_constant_s``, starting at rest at
+    its first value."""
+    alpha = 1.0 - np.exp(-1.0 / max(time_constant_s * fps, 1e-6))
+    follow = lfilter([alpha], [1.0, alpha - 1.0], signal - signal[:1], axis=0)
+    return follow + signal[:1]
+
+
+def high_passed(signal: np.ndarray, fps: float, window_s: float) -> np.ndarray:
+    """(F, ...) ``signal`` (F, ...) minus its mean over the trailing ``window_s`` (fewer frames at the start):
+    causal, the slow drift removed."""
+    window = max(int(round(window_s * fps)), 1)
+    sums = np.concatenate([np.zeros_like(signal[:1]), np.cumsum(signal, axis=0)])
+    end = np.arange(1, len(signal) + 1)
+    start = np.maximum(end - window, 0)
+    counts = (end - start).reshape((-1,) + (1,) * (signal.ndim - 1))
+    return signal - (sums[end] - sums[start]) / counts
+
+
 def delayed_follow(drive: np.ndarray, fps: float, delay_s: float, time_constant_s: float) -> np.ndarray:
     """(F,) a follower's progress: ``drive`` (F,) delayed by ``delay_s`` then first-order lagged.
 
     Causal: the output stays at drive[0] until ``delay_s`` after the drive first changes, which is
     how the receiver reacts to the caregiver's pull.
     """
-    shift = int(round(delay_s * fps))
-    delayed = np.concatenate([np.full(shift, drive[0]), drive[:len(drive) - shift]])
-    alpha = 1.0 - np.exp(-1.0 / max(time_constant_s * fps, 1e-6))
-    follow, _ = lfilter([alpha], [1.0, alpha - 1.0], delayed - delayed[0], zi=[0.0])
-    return follow + delayed[0]
+    return first_order_lag(delayed(drive, fps, delay_s), fps, time_constant_s)

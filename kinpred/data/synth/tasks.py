@@ -2,10 +2,12 @@
 
 Every family follows the same causal chain (see :mod:`coupling`): the caregiver reaches contact points
 on the receiver (``reach``), prepares, then pulls (``drive``); the receiver follows the pull after a
-reaction delay (``progress``); the caregiver's trunk keeps the contact points in reach and its feet step
-when the receiver's body moves away, so each agent's future depends on the other's past. The coupling scales
-the responses; at coupling 0 the receiver keeps its own time (:func:`couple_signals`) and the caregiver's trunk
-and steps follow its own plan (:func:`caregiver_view`).
+reaction delay (``progress``) and its upper body follows the caregiver's visible trunk motion a reaction
+lag later (:func:`receiver_response`); the caregiver's trunk keeps the contact points in reach, a tracking
+lag behind, and its feet step when the receiver's body moves away, so each agent's future depends on the
+other's past. The coupling scales the responses; at coupling 0 the receiver keeps its own time
+(:func:`couple_signals`) and its upper body to itself, and the caregiver's trunk and steps follow its own plan
+(:func:`caregiver_view`).
 
 Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
 X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
@@ -22,9 +24,10 @@ from scipy.ndimage import gaussian_filter1d
 from kinpred.data.synth.anthropometry import Subject
 from kinpred.data.synth.coupling import (contact_points, elbow_poles, facing, hands_to_nearest, heading_towards,
                                          lean_to_reach, receiver_hands, resting_hands, shoulders)
-from kinpred.data.synth.poses import (BodyTargets, Pose, fit_pelvis_to_feet, rot_x, rot_y, solve_body,
+from kinpred.data.synth.poses import (J, BodyTargets, Pose, fit_pelvis_to_feet, rot_x, rot_y, solve_body,
                                       with_arms)
-from kinpred.data.synth.profiles import delayed_follow, lerp, ramp, smooth_noise, smoothstep
+from kinpred.data.synth.profiles import (delayed, delayed_follow, first_order_lag, high_passed, lerp, ramp,
+                                         smooth_noise, smoothstep)
 
 CHAIR_SEAT_RANGE_M = (0.4699, 0.5461)   # Table/Sec. III of the paper
 BED_HEIGHT_M = 0.4572
@@ -43,18 +46,28 @@ class Liveliness:
     maneuver: float = 1.0       # scales the receiver's forward lean and the caregiver's pull
 
 
-# Caregivers move more than receivers around the maneuver (they adjust, look, shift their weight); the
-# amplitudes are calibrated so Zero-Vel / Const-Vel errors land near the paper's (see calibration.py).
+# Caregivers move more than receivers around the maneuver (they adjust, look, shift their weight); a
+# receiver's own motion is small (0.4 x the defaults), most of its upper body's motion is its response to
+# the caregiver (receiver_response). The amplitudes are calibrated so Zero-Vel / Const-Vel errors land near
+# the paper's (see calibration.py).
 CAREGIVER = Liveliness(spine_deg=10.0, head_deg=13.0, sway_m=0.05, free_hand_m=0.2, held_hand_m=0.045)
-RECEIVER = Liveliness()
-# At coupling 1, while in contact, the share of the partner's trunk lean each agent's trunk takes on
-# (pushed and pulled through the hands, see coupled_idle) and the caregiver's backward pelvis shift (m)
+RECEIVER = Liveliness(spine_deg=2.0, head_deg=4.8, sway_m=0.01, free_hand_m=0.04, held_hand_m=0.008)
+# At coupling 1, while in contact, the share of the receiver's own trunk lean the caregiver's trunk takes on
+# (pushed and pulled through its hands, see coupled_idle) and the caregiver's backward pelvis shift (m)
 # while its pull leads (the cue the receiver reacts to, see caregiver_body; it grows no further above
 # coupling 1: at twice the shift a hand lost the receiver's body, 30 cm away).
 TRANSMITTED_LEAN = 1.0
 PULL_SHIFT_M = 0.08
-# The delay (s) with which the lean is transmitted (0.5-0.8 s measured no better on the probe).
-TRANSMISSION_LAG_S = (0.2, 0.45)
+# The reaction lag (s) of a take: the caregiver takes on the receiver's lean and the receiver's upper body
+# responds to the caregiver's trunk this much later.
+REACTION_LAG_S = (0.25, 0.4)
+# At coupling 1, the receiver's upper body takes on this multiple of the caregiver's visible trunk motion
+# (receiver_response), smoothed by a first-order lag (s: without it the receiver's motion is too jerky for
+# the Const-Vel calibration, CR above CG); the caregiver's trunk tracks the receiver's contact points this
+# much later (s, caregiver_view).
+RESPONSE_GAIN = 3.0
+RESPONSE_SMOOTHING_S = 0.15
+TRACKING_LAG_S = 0.25
 # (caregiver, receiver) liveliness of a take.
 Roles = tuple[Liveliness, Liveliness]
 
@@ -156,18 +169,20 @@ def caregiver_view(couple: Couple, target: np.ndarray, fps: float, coupling: flo
     """(F,) the receiver's progress the caregiver's steps follow and (F, 3) the point its trunk leans towards,
     from the receiver's actual ``target`` (F, 3) (the middle of the contact points).
 
-    At coupling >= 1 the actual progress and point. At 0 the caregiver's own plan: the progress it expects from
-    its pull (the drive after the mean reaction delay), which tells nothing of this receiver's own delay, and
-    the point at that progress without the receiver's idle sway (low-passed over PLANNED_SMOOTHING_S), so that
-    its trunk and steps answer nothing the receiver does; a blend in between. Its hands hold the actual points.
+    At coupling >= 1 the actual progress and the actual point TRACKING_LAG_S later. At 0 the caregiver's own
+    plan: the progress it expects from its pull (the drive after the mean reaction delay), which tells nothing
+    of this receiver's own delay, and the point at that progress without the receiver's idle sway (low-passed
+    over PLANNED_SMOOTHING_S), so that its trunk and steps answer nothing the receiver does; a blend in
+    between. Its hands hold the actual points.
     """
+    tracked = delayed(target, fps, TRACKING_LAG_S)
     if coupling >= 1.0:
-        return couple.progress, target
+        return couple.progress, tracked
     planned = delayed_follow(couple.drive, fps, PLANNED_DELAY_S / (1.0 + 0.5 * coupling), PLANNED_TIME_CONSTANT_S)
     seen = planned + coupling * (couple.progress - planned)
     smooth = gaussian_filter1d(target, PLANNED_SMOOTHING_S * fps, axis=0, mode="nearest")
     planned_target = at_progress(smooth, couple.progress, seen, fps)
-    return seen, planned_target + coupling * (target - planned_target)
+    return seen, planned_target + coupling * (tracked - planned_target)
 
 
 def at_progress(signal: np.ndarray, progress: np.ndarray, wanted: np.ndarray, fps: float) -> np.ndarray:
@@ -219,39 +234,68 @@ def lean_angles(displacement: np.ndarray, yaw: np.ndarray, trunk: float) -> np.n
 
 
 def lean_strength(coupling: float) -> float:
-    """The share of the partner's lean taken on, per TRANSMITTED_LEAN: 2C / (1 + C), so C at 0 and 1 and
+    """How strongly an agent takes on its partner's motion at ``coupling``: 2C / (1 + C), so C at 0 and 1 and
     growing more slowly above (4/3 at C = 2): with C itself, at C = 2 a caregiver hand came 0.27 m from the
     receiver's body (0.21 m at C <= 1) on the tiny preset's side-assist take, with 2C / (1 + C) 0.23 m."""
     return 2.0 * coupling / (1.0 + coupling)
 
 
 def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Roles, coupling: float,
-                 lag_s: float, yaws: tuple[np.ndarray, np.ndarray], trunks: tuple[float, float],
-                 receiver_upright: np.ndarray | float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(F, 4, 3) idle spine angles of caregiver and receiver, coupled while the caregiver holds the receiver,
-    and the caregiver's own (F, 3) pelvis sway (world frame, for :func:`caregiver_body`).
+                 lag_s: float, yaws: tuple[np.ndarray, np.ndarray],
+                 trunks: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, 4, 3) idle spine angles of caregiver and receiver and the caregiver's own (F, 3) pelvis sway (world
+    frame, for :func:`caregiver_body`).
 
-    Each agent sways on its own; while in contact (``couple.reach``) its trunk also takes on
-    ``lean_strength(coupling) * TRANSMITTED_LEAN`` of the partner's own lean (the caregiver's: with its pelvis sway)
-    ``lag_s`` later, as the same displacement in the world (the hands push and pull, each adjusts to what
-    it feels). So the partner's past says where
-    an agent's shoulders go next, in the agent's frame as in the world; at coupling 0 nothing of it.
-    yaws: each agent's (F,) heading; trunks: their pelvis-to-shoulder lengths (m); receiver_upright: (F,)
-    0 lying (a lying receiver's trunk is on the bed or floor and takes on no lean) to 1 sitting or standing.
+    Each agent sways on its own; while in contact (``couple.reach``) the caregiver's trunk also takes on
+    ``lean_strength(coupling) * TRANSMITTED_LEAN`` of the receiver's own lean ``lag_s`` later, as the same
+    displacement in the world (its hands feel the receiver move). The receiver's answer to the caregiver is
+    :func:`receiver_response`, to what the caregiver's body shows. yaws: each agent's (F,) heading; trunks:
+    their pelvis-to-shoulder lengths (m).
     """
     frames = len(couple.times)
-    own = [idle_spine(rng, frames, fps, role) for role in live]
+    cg_own, cr_own = (idle_spine(rng, frames, fps, role) for role in live)
     cg_sway = live[0].sway_m * smooth_noise(rng, frames, fps, (3,), 1.5 * live[0].timescale_s) * np.array(
         [1.0, 0.3, 1.0])
-    leans = [lean_vector(own[0], yaws[0], trunks[0]) + cg_sway * np.array([1.0, 0.0, 1.0]),
-             lean_vector(own[1], yaws[1], trunks[1])]
-    shift = int(round(lag_s * fps))
-    lagged = [np.concatenate([np.repeat(x[:1], shift, axis=0), x[:frames - shift]]) for x in leans]
-    weight = lean_strength(coupling) * TRANSMITTED_LEAN * couple.reach
-    weights = (weight[:, None], (weight * receiver_upright)[:, None])
-    cg_idle, cr_idle = (own[agent] + lean_angles(weights[agent] * lagged[1 - agent], yaws[agent], trunks[agent])
-                        for agent in (0, 1))
-    return cg_idle, cr_idle, cg_sway
+    felt = delayed(lean_vector(cr_own, yaws[1], trunks[1]), fps, lag_s)
+    weight = (lean_strength(coupling) * TRANSMITTED_LEAN * couple.reach)[:, None]
+    return cg_own + lean_angles(weight * felt, yaws[0], trunks[0]), cr_own, cg_sway
+
+
+def receiver_response(cg_body: Pose, responsive: np.ndarray | float, fps: float, lag_s: float,
+                      coupling: float) -> np.ndarray:
+    """(F, 3) the world displacement the receiver's upper body takes on: what the caregiver's solved body shows
+    of its trunk's motion (its neck over its pelvis, horizontal, minus its trailing 0.5 s mean: the motion,
+    not the posture) ``lag_s`` later, RESPONSE_GAIN * lean_strength(coupling) times, smoothed over
+    RESPONSE_SMOOTHING_S; ``responsive`` (F,): 1 sitting or standing, 0 lying (a lying trunk does not follow).
+
+    The caregiver guides (its hands on the receiver, or in sight) and the receiver follows a reaction later,
+    at every frame, so that a linear map of the caregiver's visible joints can read it (a response confined to
+    contact could not: one coefficient for windows with and without it).
+    """
+    trunk = cg_body.positions[:, J["Neck"]] - cg_body.positions[:, J["Hips"]]
+    trunk[:, 1] = 0.0
+    motion = delayed(high_passed(trunk, fps, 0.5), fps, lag_s)
+    strength = RESPONSE_GAIN * lean_strength(coupling)
+    return strength * np.asarray(responsive).reshape(-1, 1) * first_order_lag(motion, fps, RESPONSE_SMOOTHING_S)
+
+
+def with_response(build, rng: np.random.Generator, responsive: np.ndarray | float, fps: float, lag_s: float,
+                  coupling: float) -> tuple[Pose, Pose, np.ndarray]:
+    """(receiver, caregiver) bodies without arms from ``build(response)`` (response: (F, 3) world
+    displacement of the receiver's upper body, or None), the receiver responding to the caregiver
+    (:func:`receiver_response`), and that (F, 3) response.
+
+    Built twice with the same random draws: first without the response, for the caregiver's body it answers,
+    then with it (the caregiver's body of the second build, which the take keeps, tracks the responding
+    receiver; the response answers the first, a difference of the caregiver's own tracking lag, ignored).
+    """
+    state = rng.bit_generator.state
+    cr_body, cg_body = build(None)
+    response = receiver_response(cg_body, responsive, fps, lag_s, coupling)
+    if coupling > 0.0:
+        rng.bit_generator.state = state
+        cr_body, cg_body = build(response)
+    return cr_body, cg_body, response
 
 
 # Soft limits (radians) of each Euler angle of Spine, Spine1, Neck, Head: well inside the ranges of motion.
@@ -326,14 +370,16 @@ def caregiver_body(cg: Subject, couple: Couple, feet: np.ndarray, foot_yaw: np.n
 
 
 def finish_arms(style: str, cg_body: Pose, cr_body: Pose, cr_rest: np.ndarray, couple: Couple, near_side: str,
-                rng: np.random.Generator, live: Roles, fps: float) -> tuple[Pose, Pose]:
-    """Both agents' arms: the receiver's hands hold the caregiver, the caregiver's hands the receiver."""
+                rng: np.random.Generator, live: Roles, fps: float, response: np.ndarray) -> tuple[Pose, Pose]:
+    """Both agents' arms: the receiver's hands hold the caregiver, the caregiver's hands the receiver; the
+    receiver's hands that hold nothing move with its upper body's ``response`` (F, 3)."""
     frames = len(couple.times)
     cg_live, cr_live = live
     cr_wrists = receiver_hands(style, cr_body, cg_body, cr_rest, couple.engage, couple.contact_frame)
     held = couple.engage[:, None, None] if style not in ("full", "axilla") else 0.0
     free = cr_live.free_hand_m * (1.0 - held) + cr_live.held_hand_m * held
-    cr_wrists = cr_wrists + free * smooth_noise(rng, frames, fps, (2, 3), cr_live.timescale_s)
+    cr_wrists = (cr_wrists + free * smooth_noise(rng, frames, fps, (2, 3), cr_live.timescale_s)
+                 + (1.0 - held) * response[:, None])
     cr = with_arms(cr_body, above_floor(cr_wrists), elbow_poles(cr_body, outward=1.0, back=0.0))
     if style == "lever":
         points = np.stack([cr.positions[:, 8], cr.positions[:, 12]], axis=1)  # the receiver's wrists
@@ -381,7 +427,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     """Task 1: the receiver rises from a chair (seat 46.99-54.61 cm); side assist, lever or front (hug)."""
     tl = sample_timeline(rng, pull_s=2.6, before_s=1.2, after_s=3.1, coupling=coupling)
     couple = couple_signals(tl, fps, coupling)
-    lag = rng.uniform(*TRANSMISSION_LAG_S)
+    lag = rng.uniform(*REACTION_LAG_S)
     times, p = couple.times, couple.progress
     h = cr.height
     seat = rng.uniform(*CHAIR_SEAT_RANGE_M)
@@ -408,16 +454,22 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
     yaws = (np.full(len(times), heading_towards(center[None], seated[None])[0]), np.zeros(len(times)))
     cg_idle, cr_idle, cg_sway = coupled_idle(rng, couple, fps, live, coupling, lag, yaws,
                                              (cg.trunk_length, cr.trunk_length))
-    cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), cr_idle,
-                              rng, live[1], fps)
-    seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
-    yaw0 = heading_towards(center[None], target[:1])[0]
-    feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
-    cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
-    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
-                                            np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle, cg_sway,
-                                            live[0], coupling))
-    return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps)
+
+    def build(response):
+        idle = cr_idle if response is None else cr_idle + lean_angles(response, yaws[1], cr.trunk_length)
+        cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), idle,
+                                  rng, live[1], fps)
+        seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
+        yaw0 = heading_towards(center[None], target[:1])[0]
+        feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
+        cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
+        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
+                                                      np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle,
+                                                      cg_sway, live[0], coupling))
+
+    cr_body, cg_body, response = with_response(build, rng, 1.0, fps, lag, coupling)
+    return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps,
+                       response)
 
 
 def seated_receiver(cr: Subject, times: np.ndarray, pelvis: np.ndarray, flexion: np.ndarray, feet: np.ndarray,
@@ -439,7 +491,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     side assist or front (hug)."""
     tl = sample_timeline(rng, pull_s=6.5, before_s=2.0, after_s=7.2, coupling=coupling)
     couple = couple_signals(tl, fps, coupling)
-    lag = rng.uniform(*TRANSMISSION_LAG_S)
+    lag = rng.uniform(*REACTION_LAG_S)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
     lying = np.array([rng.uniform(-0.1, 0.1), BED_HEIGHT_M + 0.055 * h, -rng.uniform(0.3, 0.4)])
@@ -468,19 +520,25 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     center = np.array([lying[0] - rng.uniform(0.0, 0.25), 0.0, rng.uniform(0.32, 0.45)])
     yaws = (np.full(frames, heading_towards(center[None], lying[None])[0]), yaw)
     cg_idle, cr_idle, cg_sway = coupled_idle(rng, couple, fps, live, coupling, lag, yaws,
-                                             (cg.trunk_length, cr.trunk_length), sit_up)
-    angles = spine_angles(curl, cr_idle * (0.2 + 0.8 * sit_up)[:, None, None])
-    cr_body = solve_body(cr, BodyTargets(pelvis, rotation, angles, feet, foot_rotation, knees))
-    seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
-    yaw0 = heading_towards(center[None], target[:1])[0]
-    feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
-    shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
-    cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
-    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
-                                            np.deg2rad(10.0 if style == "hug" else 5.0), cg_idle, cg_sway,
-                                            live[0], coupling))
+                                             (cg.trunk_length, cr.trunk_length))
+
+    def build(response):
+        idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
+        if response is not None:
+            idle = idle + lean_angles(response, yaw, cr.trunk_length)
+        cr_body = solve_body(cr, BodyTargets(pelvis, rotation, spine_angles(curl, idle), feet, foot_rotation, knees))
+        seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
+        yaw0 = heading_towards(center[None], target[:1])[0]
+        feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
+        shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
+        cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
+        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
+                                                      np.deg2rad(10.0 if style == "hug" else 5.0), cg_idle,
+                                                      cg_sway, live[0], coupling))
+
+    cr_body, cg_body, response = with_response(build, rng, sit_up, fps, lag, coupling)
     rest = resting_hands(cr_body, "chest" if style == "full" else "sides")
-    return finish_arms(style, cg_body, cr_body, rest, couple, near_side, rng, live, fps)
+    return finish_arms(style, cg_body, cr_body, rest, couple, near_side, rng, live, fps, response)
 
 
 def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
@@ -489,7 +547,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     under the arms (full assist)."""
     tl = sample_timeline(rng, pull_s=7.0, before_s=1.5, after_s=3.0, coupling=coupling)
     couple = couple_signals(tl, fps, coupling)
-    lag = rng.uniform(*TRANSMISSION_LAG_S)
+    lag = rng.uniform(*REACTION_LAG_S)
     times, p = couple.times, couple.progress
     frames, h = len(times), cr.height
     floor_pelvis = 0.065 * h
@@ -498,7 +556,7 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     sit_up = smoothstep(p / 0.45)
     # Both face +Z: the caregiver lifts from behind the receiver.
     cg_idle, cr_idle, cg_sway = coupled_idle(rng, couple, fps, live, coupling, lag, (np.zeros(frames),) * 2,
-                                             (cg.trunk_length, cr.trunk_length), sit_up)
+                                             (cg.trunk_length, cr.trunk_length))
     trunk_lean = lean * sit_up * (1.0 - smoothstep((p - 0.7) / 0.3))
     # Sitting on the floor the lean is in the spine (the pelvis stays upright); rising, the pelvis tilts too.
     pelvis_share = 0.15 + 0.3 * smoothstep((p - 0.5) / 0.2)
@@ -516,21 +574,25 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     foot_rotation = np.broadcast_to(rot_x(np.deg2rad(-80.0) * (1.0 - draw))[:, None], (frames, 2, 3, 3))
     # Knees forward and up: up while the legs lie along +Z or are drawn in, forward once standing.
     knees = np.broadcast_to(np.array([[0.2, 0.6, 1.0], [-0.2, 0.6, 1.0]]), (frames, 2, 3))
-    # Lying, the head rests on the floor: little idle motion, chin slightly tucked.
-    idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
-    angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
-    angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
-    body = BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees)
-    cr_body = solve_body(cr, body)
-    center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
-    seen, target = caregiver_view(couple, lean_target("axilla", cr_body, "Right"), fps, coupling)
-    feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
-    cg_feet = caregiver_steps(times, seen, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
-                              coupling)
-    cg_body = solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0, cg_idle,
-                                            cg_sway, live[0], coupling))
-    rest = resting_hands(cr_body, "sides")
-    return finish_arms("axilla", cg_body, cr_body, rest, couple, "Right", rng, live, fps)
+    def build(response):
+        # Lying, the head rests on the floor: little idle motion, chin slightly tucked.
+        idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
+        if response is not None:
+            idle = idle + lean_angles(response, np.zeros(frames), cr.trunk_length)
+        angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
+        angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
+        cr_body = solve_body(cr, BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees))
+        center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
+        seen, target = caregiver_view(couple, lean_target("axilla", cr_body, "Right"), fps, coupling)
+        feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
+        cg_feet = caregiver_steps(times, seen, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
+                                  coupling)
+        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0,
+                                                      cg_idle, cg_sway, live[0], coupling))
+
+    cr_body, cg_body, response = with_response(build, rng, sit_up, fps, lag, coupling)
+    return finish_arms("axilla", cg_body, cr_body, resting_hands(cr_body, "sides"), couple, "Right", rng, live,
+                       fps, response)
 
 
 def unconstrained(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
