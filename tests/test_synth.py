@@ -263,9 +263,10 @@ def test_contact_holds_and_the_receiver_stands_up_at_no_and_at_strong_coupling(t
     body = np.concatenate([cr, 0.5 * (cr[:, 1:] + cr[:, parents])], axis=1)
     hands = cg[:, [J["LeftHand"], J["RightHand"]]]
     distance = np.linalg.norm(hands[:, :, None] - body[:, None], axis=-1).min(axis=-1)
-    # Held through the rise: at coupling 0 and 1 within 0.21 m of the nearest joint or link midpoint (at 0 the
-    # caregiver's trunk follows its own plan, its hands the receiver), at 2 (both trunks pushed 4/3 as far) one
-    # hand comes up to 0.23 m away (measured on this take; 0.27 m when the pushes grew with C itself).
+    # Held through the rise: within 0.21 m of the nearest joint or link midpoint at coupling 0, 1 and 2 (at 0 the
+    # caregiver's trunk follows its own plan, its hands the receiver; measured on this take with the receiver's
+    # response to the caregiver, generator version 3; 0.23 m at coupling 2 before, when the receiver's trunk
+    # took on the caregiver's drawn lean).
     assert (distance[contact:contact + int(3 * FPS)] < 0.25).all()
     leg = np.linalg.norm(cr[0, J["LeftUpLeg"]] - cr[0, J["LeftLeg"]]) + np.linalg.norm(
         cr[0, J["LeftLeg"]] - cr[0, J["LeftFoot"]])
@@ -331,3 +332,75 @@ def test_at_coupling_0_the_caregivers_trunk_ignores_the_receivers_reaction_delay
     # target; 18-22 cm before the caregiver had its own plan), 20 cm at coupling 1.
     assert trunk_shift[0.0] < 0.04
     assert trunk_shift[1.0] > 0.10
+
+
+def test_the_receivers_response_is_the_caregivers_trunk_motion_a_lag_later_by_hand():
+    """A caregiver whose neck moves at a constant speed v after t0 (and up and down, which does not count):
+    its motion high-passed over the trailing W = 12 frames is v (W - 1) / 2 per frame once W frames have passed
+    (x(t) minus the mean of x(t - 11 .. t)), the receiver takes it on lag frames later, 3 x at coupling 1,
+    4 x at coupling 2 (3 x 2C / (1 + C)), not at all at coupling 0 or lying."""
+    from types import SimpleNamespace
+
+    from kinpred.data.synth.tasks import RESPONSE_GAIN, receiver_response
+
+    fps, frames, t0, speed = 24.0, 120, 30, 0.01  # 1 cm per frame
+    positions = np.zeros((frames, 21, 3))
+    positions[:, J["Neck"], 1] = 0.5 + 0.1 * np.sin(np.arange(frames))  # vertical: ignored
+    positions[:, J["Neck"], 0] = 0.2 + speed * np.clip(np.arange(frames) - t0, 0, None)  # 0.2: posture, ignored
+    body = SimpleNamespace(positions=positions)
+    response = receiver_response(body, 1.0, fps, 0.25, 1.0)  # lag: 6 frames
+    assert RESPONSE_GAIN == 3.0
+    np.testing.assert_allclose(response[:t0 + 6 + 1], 0.0, atol=1e-12)  # nothing before the motion arrives
+    np.testing.assert_allclose(response[-20:, 0], 3.0 * speed * 11 / 2, rtol=1e-6)  # settled (0.15 s lag: 3.6 frames)
+    np.testing.assert_allclose(response[:, 1:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(receiver_response(body, 1.0, fps, 0.25, 2.0), 4.0 / 3.0 * response, rtol=1e-12)
+    np.testing.assert_allclose(receiver_response(body, 1.0, fps, 0.25, 0.0), 0.0)
+    lying = np.where(np.arange(frames) < 90, 1.0, 0.0)
+    np.testing.assert_allclose(receiver_response(body, lying, fps, 0.25, 1.0)[90:], 0.0)
+
+
+def test_both_bodies_are_built_again_with_the_same_draws_for_the_response():
+    from types import SimpleNamespace
+
+    from kinpred.data.synth.tasks import receiver_response, with_response
+
+    frames = 60
+    calls = []
+
+    def build(response):
+        draws = rng.standard_normal(3)
+        calls.append((response, draws))
+        positions = np.zeros((frames, 21, 3))
+        positions[:, J["Neck"], 0] = np.cumsum(rng.standard_normal(frames)) * 0.01
+        return SimpleNamespace(name="receiver"), SimpleNamespace(positions=positions)
+
+    rng = np.random.default_rng(5)
+    cr_body, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 1.0)
+    assert len(calls) == 2 and calls[0][0] is None
+    np.testing.assert_array_equal(calls[0][1], calls[1][1])  # the same draws in both builds
+    np.testing.assert_allclose(calls[1][0], receiver_response(cg_body, 1.0, 24.0, 0.25, 1.0))
+    np.testing.assert_allclose(response, calls[1][0])
+    calls.clear()
+    rng = np.random.default_rng(5)
+    *_, response = with_response(build, rng, 1.0, 24.0, 0.25, 0.0)
+    assert len(calls) == 1 and not response.any()  # coupling 0: built once, no response
+
+
+def test_at_coupling_1_the_receivers_trunk_follows_the_caregivers_a_reaction_later(tmp_path):
+    """Read back from the files: the receiver's neck-over-pelvis velocity (horizontal) against the caregiver's
+    some lag earlier. Measured on the tiny preset's chair and bed takes: at coupling 1 the best correlation over
+    lags of 0 to 0.8 s is 0.46-0.60, at lags 0.05-0.35 s; at coupling 0 0.01-0.30."""
+    best = {}
+    for coupling in (0.0, 1.0):
+        for index in range(5):
+            spec = preset_specs("tiny")[index]
+            folder = tmp_path / f"{coupling}-{index}"
+            folder.mkdir()
+            take = write_take(folder, spec, {}, seed=0, coupling=coupling)
+            cg, cr = (positions(read_bvh(folder / name)) for name in (take.cg_file, take.cr_file))
+            cg_motion, cr_motion = (np.diff((p[:, J["Neck"]] - p[:, J["Hips"]])[:, [0, 2]], axis=0) for p in (cg, cr))
+            best[coupling, index] = max(np.corrcoef(cg_motion[:len(cg_motion) - lag].ravel(),
+                                                    cr_motion[lag:].ravel())[0, 1] for lag in range(0, int(0.8 * FPS), 6))
+    for index in range(5):
+        assert best[1.0, index] > 0.4
+        assert best[1.0, index] > best[0.0, index] + 0.15

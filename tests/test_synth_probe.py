@@ -12,7 +12,8 @@ import pytest
 import scipy.linalg
 
 from kinpred.data.synth.probe import (FUTURE_FRAMES, PARTNER_FRAMES, PARTNER_JOINTS, PROBE_FRAMES, canonical_frames,
-                                      fit_probes, gains, pose_error_mm, probe_features, ridge_solutions, to_frame)
+                                      fit_probes, gains, pose_error_mm, probe_features, ridge_solutions, to_frame,
+                                      uprightness)
 from kinpred.skeleton.hhi import HHI_JOINT_NAMES
 
 J = {name: index for index, name in enumerate(HHI_JOINT_NAMES)}
@@ -73,6 +74,22 @@ def test_partner_features_are_the_partners_joints_in_the_agents_frame():
     np.testing.assert_allclose(ahead[:, 0], [0.01 * (observed + k) for k in FUTURE_FRAMES], atol=1e-12)
     assert blocks["own"].shape == (1, len(PROBE_FRAMES) * 21 * 3 + len(PROBE_FRAMES) * 3)
     np.testing.assert_allclose(blocks["change"], 0.0, atol=1e-12)  # the agent stands still
+
+
+def test_partner_features_scale_with_how_upright_the_agent_is():
+    """The neck 0.5 m above the pelvis: upright 1; tilted 60 degrees from vertical cos 60 = 0.5; lying 0; the
+    partner's features of a half-upright agent are half those of an upright one (same partner, same frame)."""
+    pelvis, left = np.array([0.0, 0.9, 0.0]), np.array([0.0, 0.0, -1.0])
+    upright = standing_pose(pelvis, left)
+    tilted, lying = upright.copy(), upright.copy()
+    tilted[J["Neck"]] = pelvis + 0.5 * np.array([np.sin(np.pi / 3), np.cos(np.pi / 3), 0.0])
+    lying[J["Neck"]] = pelvis + np.array([0.5, 0.0, 0.0])
+    np.testing.assert_allclose(uprightness(np.stack([upright, tilted, lying])), [1.0, 0.5, 0.0], atol=1e-12)
+    partner = np.broadcast_to(standing_pose(np.array([1.5, 0.95, 0.0]), np.array([0.0, 0.0, 1.0])),
+                              (1, 48, 21, 3))
+    features = [probe_features(np.broadcast_to(pose, (1, 48, 21, 3)), partner, 24, 12)["CG"]["partner"]
+                for pose in (upright, tilted)]
+    np.testing.assert_allclose(features[1], 0.5 * features[0], atol=1e-12)
 
 
 def blocks_from(rng, n: int, partner_drives: bool, delayed_drives: bool, noise: float,
