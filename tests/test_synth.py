@@ -375,7 +375,7 @@ def test_both_bodies_are_built_again_with_the_same_draws_for_the_response():
         return SimpleNamespace(name="receiver"), SimpleNamespace(positions=positions)
 
     rng = np.random.default_rng(5)
-    cr_body, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 1.0)
+    _, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 1.0)
     assert len(calls) == 2 and calls[0][0] is None
     np.testing.assert_array_equal(calls[0][1], calls[1][1])  # the same draws in both builds
     np.testing.assert_allclose(calls[1][0], receiver_response(cg_body, 1.0, 24.0, 0.25, 1.0))
