@@ -328,8 +328,9 @@ def test_at_coupling_0_the_caregivers_trunk_ignores_the_receivers_reaction_delay
             take = write_take(folder, spec, {}, seed=0, coupling=coupling)
             trunks.append(positions(read_bvh(folder / take.cg_file))[:, J["Spine1"]])
         trunk_shift[coupling] = np.linalg.norm(trunks[0] - trunks[1], axis=-1).max()
-    # Measured on these takes: at most 2.8 cm at coupling 0 (what is left of the receiver's idle sway in its lean
-    # target; 18-22 cm before the caregiver had its own plan), 20 cm at coupling 1.
+    # Measured on these takes: at most 1.9 cm at coupling 0 (what is left of the receiver's idle sway in its lean
+    # target; 2.8 cm before generator version 3, 18-22 cm before the caregiver had its own plan), 20-22 cm at
+    # coupling 1.
     assert trunk_shift[0.0] < 0.04
     assert trunk_shift[1.0] > 0.10
 

@@ -236,7 +236,8 @@ def lean_angles(displacement: np.ndarray, yaw: np.ndarray, trunk: float) -> np.n
 def lean_strength(coupling: float) -> float:
     """How strongly an agent takes on its partner's motion at ``coupling``: 2C / (1 + C), so C at 0 and 1 and
     growing more slowly above (4/3 at C = 2): with C itself, at C = 2 a caregiver hand came 0.27 m from the
-    receiver's body (0.21 m at C <= 1) on the tiny preset's side-assist take, with 2C / (1 + C) 0.23 m."""
+    receiver's body (0.21 m at C <= 1) on the tiny preset's side-assist take, with 2C / (1 + C) 0.23 m
+    (generator version 2)."""
     return 2.0 * coupling / (1.0 + coupling)
 
 
@@ -286,8 +287,8 @@ def with_response(build, rng: np.random.Generator, responsive: np.ndarray | floa
     (:func:`receiver_response`), and that (F, 3) response.
 
     Built twice with the same random draws: first without the response, for the caregiver's body it answers,
-    then with it (the caregiver's body of the second build, which the take keeps, tracks the responding
-    receiver; the response answers the first, a difference of the caregiver's own tracking lag, ignored).
+    then with it. The take keeps the second caregiver, which also tracks the responding receiver (0.25 s late);
+    the response answers the first, a difference left alone (three passes gave the same probe figures).
     """
     state = rng.bit_generator.state
     cr_body, cg_body = build(None)
