@@ -328,9 +328,8 @@ def test_at_coupling_0_the_caregivers_trunk_ignores_the_receivers_reaction_delay
             take = write_take(folder, spec, {}, seed=0, coupling=coupling)
             trunks.append(positions(read_bvh(folder / take.cg_file))[:, J["Spine1"]])
         trunk_shift[coupling] = np.linalg.norm(trunks[0] - trunks[1], axis=-1).max()
-    # Measured on these takes: at most 1.9 cm at coupling 0 (what is left of the receiver's idle sway in its lean
-    # target; 2.8 cm before generator version 3, 18-22 cm before the caregiver had its own plan), 20-22 cm at
-    # coupling 1.
+    # Measured on these takes: at most 2.8 cm at coupling 0 (what is left of the receiver's sway and response in
+    # its lean target; 18-22 cm before the caregiver had its own plan), 20-22 cm at coupling 1.
     assert trunk_shift[0.0] < 0.04
     assert trunk_shift[1.0] > 0.10
 
@@ -339,7 +338,8 @@ def test_the_receivers_response_is_the_caregivers_trunk_motion_a_lag_later_by_ha
     """A caregiver whose neck moves at a constant speed v after t0 (and up and down, which does not count):
     its motion high-passed over the trailing W = 12 frames is v (W - 1) / 2 per frame once W frames have passed
     (x(t) minus the mean of x(t - 11 .. t)), the receiver takes it on lag frames later, 3 x at coupling 1,
-    4 x at coupling 2 (3 x 2C / (1 + C)), not at all at coupling 0 or lying."""
+    4 x at coupling 2 (3 x 2C / (1 + C)), not at all lying; at coupling 0 it takes on the motion of half the
+    frames away instead (rolled: frame t reads frame t + 60 before frame 60, t - 60 after)."""
     from types import SimpleNamespace
 
     from kinpred.data.synth.tasks import RESPONSE_GAIN, receiver_response
@@ -355,7 +355,9 @@ def test_the_receivers_response_is_the_caregivers_trunk_motion_a_lag_later_by_ha
     np.testing.assert_allclose(response[-20:, 0], 3.0 * speed * 11 / 2, rtol=1e-6)  # settled (0.15 s lag: 3.6 frames)
     np.testing.assert_allclose(response[:, 1:], 0.0, atol=1e-12)
     np.testing.assert_allclose(receiver_response(body, 1.0, fps, 0.25, 2.0), 4.0 / 3.0 * response, rtol=1e-12)
-    np.testing.assert_allclose(receiver_response(body, 1.0, fps, 0.25, 0.0), 0.0)
+    alone = receiver_response(body, 1.0, fps, 0.25, 0.0)
+    np.testing.assert_allclose(alone[:60 + 6, 0], 3.0 * speed * 11 / 2, rtol=1e-9)  # frames 60-119: settled
+    np.testing.assert_allclose(alone[90:t0 + 60 + 6 + 1, 0], 0.0, atol=1e-3)  # frames 0-30 (the 0.15 s lag decays)
     lying = np.where(np.arange(frames) < 90, 1.0, 0.0)
     np.testing.assert_allclose(receiver_response(body, lying, fps, 0.25, 1.0)[90:], 0.0)
 
@@ -383,14 +385,15 @@ def test_both_bodies_are_built_again_with_the_same_draws_for_the_response():
     np.testing.assert_allclose(response, calls[1][0])
     calls.clear()
     rng = np.random.default_rng(5)
-    *_, response = with_response(build, rng, 1.0, 24.0, 0.25, 0.0)
-    assert len(calls) == 1 and not response.any()  # coupling 0: built once, no response
+    _, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 0.0)
+    assert len(calls) == 2  # coupling 0: the response to the caregiver's motion of half a take away
+    np.testing.assert_allclose(response, receiver_response(cg_body, 1.0, 24.0, 0.25, 0.0))
 
 
 def test_at_coupling_1_the_receivers_trunk_follows_the_caregivers_a_reaction_later(tmp_path):
     """Read back from the files: the receiver's neck-over-pelvis velocity (horizontal) against the caregiver's
     some lag earlier. Measured on the tiny preset's chair and bed takes: at coupling 1 the best correlation over
-    lags of 0 to 0.8 s is 0.46-0.60, at lags 0.05-0.35 s; at coupling 0 0.01-0.30."""
+    lags of 0 to 0.8 s is 0.46-0.60, at lags 0.05-0.35 s; at coupling 0 0.02-0.29."""
     best = {}
     for coupling in (0.0, 1.0):
         for index in range(5):

@@ -6,8 +6,8 @@ reaction delay (``progress``) and its upper body follows the caregiver's visible
 lag later (:func:`receiver_response`); the caregiver's trunk keeps the contact points in reach, a tracking
 lag behind, and its feet step when the receiver's body moves away, so each agent's future depends on the
 other's past. The coupling scales the responses; at coupling 0 the receiver keeps its own time
-(:func:`couple_signals`) and its upper body to itself, and the caregiver's trunk and steps follow its own plan
-(:func:`caregiver_view`).
+(:func:`couple_signals`), its upper body answers the caregiver's motion of half a take away, and the caregiver's
+trunk and steps follow its own plan (:func:`caregiver_view`).
 
 Scene frames: y up, floor at y = 0. Chair: the receiver sits facing +Z, hips above the origin. Bed: along
 X, edge at z = 0, mattress at z < 0. Floor: the receiver lies head towards -Z. :mod:`dataset` turns and
@@ -266,17 +266,22 @@ def receiver_response(cg_body: Pose, responsive: np.ndarray | float, fps: float,
                       coupling: float) -> np.ndarray:
     """(F, 3) the world displacement the receiver's upper body takes on: what the caregiver's solved body shows
     of its trunk's motion (its neck over its pelvis, horizontal, minus its trailing 0.5 s mean: the motion,
-    not the posture) ``lag_s`` later, RESPONSE_GAIN * lean_strength(coupling) times, smoothed over
+    not the posture) ``lag_s`` later, RESPONSE_GAIN * max(lean_strength(coupling), 1) times, smoothed over
     RESPONSE_SMOOTHING_S; ``responsive`` (F,): 1 sitting or standing, 0 lying (a lying trunk does not follow).
 
     The caregiver guides (its hands on the receiver, or in sight) and the receiver follows a reaction later,
     at every frame, so that a linear map of the caregiver's visible joints can read it (a response confined to
-    contact could not: one coefficient for windows with and without it).
+    contact could not: one coefficient for windows with and without it). Below coupling 1 a share 1 - C of the
+    motion it follows is the caregiver's of half a take away (rolled by half the frames): at coupling 0 the
+    receiver moves as much as at 1, answering nobody a window shows.
     """
     trunk = cg_body.positions[:, J["Neck"]] - cg_body.positions[:, J["Hips"]]
     trunk[:, 1] = 0.0
-    motion = delayed(high_passed(trunk, fps, 0.5), fps, lag_s)
-    strength = RESPONSE_GAIN * lean_strength(coupling)
+    motion = high_passed(trunk, fps, 0.5)
+    if coupling < 1.0:
+        motion = coupling * motion + (1.0 - coupling) * np.roll(motion, len(motion) // 2, axis=0)
+    motion = delayed(motion, fps, lag_s)
+    strength = RESPONSE_GAIN * max(lean_strength(coupling), 1.0)
     return strength * np.asarray(responsive).reshape(-1, 1) * first_order_lag(motion, fps, RESPONSE_SMOOTHING_S)
 
 
@@ -293,9 +298,8 @@ def with_response(build, rng: np.random.Generator, responsive: np.ndarray | floa
     state = rng.bit_generator.state
     cr_body, cg_body = build(None)
     response = receiver_response(cg_body, responsive, fps, lag_s, coupling)
-    if coupling > 0.0:
-        rng.bit_generator.state = state
-        cr_body, cg_body = build(response)
+    rng.bit_generator.state = state
+    cr_body, cg_body = build(response)
     return cr_body, cg_body, response
 
 
