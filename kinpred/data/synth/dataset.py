@@ -52,7 +52,8 @@ SETTINGS_NAME = "synth.json"
 # The generator's version, raised whenever the motion that a preset, seed and coupling give changes, so that an
 # experiment folder does not reuse data (and runs trained on it) from an earlier generator. 1: the files of
 # before (no version recorded); 2: the receiver's own clock at coupling < 1 (2026-12-18); 3: the receiver's
-# upper body responding to the caregiver's visible trunk, its own motion smaller (2026-12-22).
+# upper body responding to the caregiver's visible trunk (below coupling 1 partly to the caregiver's motion of
+# half a take away), its own motion smaller (2026-12-22).
 GENERATOR_VERSION = 3
 
 

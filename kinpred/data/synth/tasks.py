@@ -296,7 +296,7 @@ def with_response(build, rng: np.random.Generator, responsive: np.ndarray | floa
     the response answers the first, a difference left alone (three passes gave the same probe figures).
     """
     state = rng.bit_generator.state
-    cr_body, cg_body = build(None)
+    _, cg_body = build(None)
     response = receiver_response(cg_body, responsive, fps, lag_s, coupling)
     rng.bit_generator.state = state
     cr_body, cg_body = build(response)
