@@ -348,14 +348,14 @@ def test_the_receivers_response_is_the_caregivers_trunk_motion_a_lag_later_by_ha
     positions = np.zeros((frames, 21, 3))
     positions[:, J["Neck"], 1] = 0.5 + 0.1 * np.sin(np.arange(frames))  # vertical: ignored
     positions[:, J["Neck"], 0] = 0.2 + speed * np.clip(np.arange(frames) - t0, 0, None)  # 0.2: posture, ignored
-    body = SimpleNamespace(positions=positions)
-    response = receiver_response(body, 1.0, fps, 0.25, 1.0)  # lag: 6 frames
+    body, upright = SimpleNamespace(positions=positions), np.ones(frames)
+    response = receiver_response(body, upright, fps, 0.25, 1.0)  # lag: 6 frames
     assert RESPONSE_GAIN == 3.0
     np.testing.assert_allclose(response[:t0 + 6 + 1], 0.0, atol=1e-12)  # nothing before the motion arrives
     np.testing.assert_allclose(response[-20:, 0], 3.0 * speed * 11 / 2, rtol=1e-6)  # settled (0.15 s lag: 3.6 frames)
     np.testing.assert_allclose(response[:, 1:], 0.0, atol=1e-12)
-    np.testing.assert_allclose(receiver_response(body, 1.0, fps, 0.25, 2.0), 4.0 / 3.0 * response, rtol=1e-12)
-    alone = receiver_response(body, 1.0, fps, 0.25, 0.0)
+    np.testing.assert_allclose(receiver_response(body, upright, fps, 0.25, 2.0), 4.0 / 3.0 * response, rtol=1e-12)
+    alone = receiver_response(body, upright, fps, 0.25, 0.0)
     np.testing.assert_allclose(alone[:60 + 6, 0], 3.0 * speed * 11 / 2, rtol=1e-9)  # frames 60-119: settled
     np.testing.assert_allclose(alone[90:t0 + 60 + 6 + 1, 0], 0.0, atol=1e-3)  # frames 0-30 (the 0.15 s lag decays)
     lying = np.where(np.arange(frames) < 90, 1.0, 0.0)
@@ -378,16 +378,16 @@ def test_both_bodies_are_built_again_with_the_same_draws_for_the_response():
         return SimpleNamespace(name="receiver"), SimpleNamespace(positions=positions)
 
     rng = np.random.default_rng(5)
-    _, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 1.0)
-    assert len(calls) == 2 and calls[0][0] is None
+    _, cg_body, response = with_response(build, rng, np.ones(frames), 24.0, 0.25, 1.0)
+    assert len(calls) == 2 and calls[0][0].shape == (frames, 3) and not calls[0][0].any()  # first: no response
     np.testing.assert_array_equal(calls[0][1], calls[1][1])  # the same draws in both builds
-    np.testing.assert_allclose(calls[1][0], receiver_response(cg_body, 1.0, 24.0, 0.25, 1.0))
+    np.testing.assert_allclose(calls[1][0], receiver_response(cg_body, np.ones(frames), 24.0, 0.25, 1.0))
     np.testing.assert_allclose(response, calls[1][0])
     calls.clear()
     rng = np.random.default_rng(5)
-    _, cg_body, response = with_response(build, rng, 1.0, 24.0, 0.25, 0.0)
+    _, cg_body, response = with_response(build, rng, np.ones(frames), 24.0, 0.25, 0.0)
     assert len(calls) == 2  # coupling 0: the response to the caregiver's motion of half a take away
-    np.testing.assert_allclose(response, receiver_response(cg_body, 1.0, 24.0, 0.25, 0.0))
+    np.testing.assert_allclose(response, receiver_response(cg_body, np.ones(frames), 24.0, 0.25, 0.0))
 
 
 def test_at_coupling_1_the_receivers_trunk_follows_the_caregivers_a_reaction_later(tmp_path):

@@ -262,7 +262,7 @@ def coupled_idle(rng: np.random.Generator, couple: Couple, fps: float, live: Rol
     return cg_own + lean_angles(weight * felt, yaws[0], trunks[0]), cr_own, cg_sway
 
 
-def receiver_response(cg_body: Pose, responsive: np.ndarray | float, fps: float, lag_s: float,
+def receiver_response(cg_body: Pose, responsive: np.ndarray, fps: float, lag_s: float,
                       coupling: float) -> np.ndarray:
     """(F, 3) the world displacement the receiver's upper body takes on: what the caregiver's solved body shows
     of its trunk's motion (its neck over its pelvis, horizontal, minus its trailing 0.5 s mean: the motion,
@@ -282,21 +282,21 @@ def receiver_response(cg_body: Pose, responsive: np.ndarray | float, fps: float,
         motion = coupling * motion + (1.0 - coupling) * np.roll(motion, len(motion) // 2, axis=0)
     motion = delayed(motion, fps, lag_s)
     strength = RESPONSE_GAIN * max(lean_strength(coupling), 1.0)
-    return strength * np.asarray(responsive).reshape(-1, 1) * first_order_lag(motion, fps, RESPONSE_SMOOTHING_S)
+    return strength * responsive[:, None] * first_order_lag(motion, fps, RESPONSE_SMOOTHING_S)
 
 
-def with_response(build, rng: np.random.Generator, responsive: np.ndarray | float, fps: float, lag_s: float,
+def with_response(build, rng: np.random.Generator, responsive: np.ndarray, fps: float, lag_s: float,
                   coupling: float) -> tuple[Pose, Pose, np.ndarray]:
     """(receiver, caregiver) bodies without arms from ``build(response)`` (response: (F, 3) world
-    displacement of the receiver's upper body, or None), the receiver responding to the caregiver
+    displacement of the receiver's upper body), the receiver responding to the caregiver
     (:func:`receiver_response`), and that (F, 3) response.
 
-    Built twice with the same random draws: first without the response, for the caregiver's body it answers,
+    Built twice with the same random draws: first with no response (zeros), for the caregiver's body it answers,
     then with it. The take keeps the second caregiver, which also tracks the responding receiver (0.25 s late);
     the response answers the first, a difference left alone (three passes gave the same probe figures).
     """
     state = rng.bit_generator.state
-    _, cg_body = build(None)
+    _, cg_body = build(np.zeros((len(responsive), 3)))
     response = receiver_response(cg_body, responsive, fps, lag_s, coupling)
     rng.bit_generator.state = state
     cr_body, cg_body = build(response)
@@ -461,7 +461,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
                                              (cg.trunk_length, cr.trunk_length))
 
     def build(response):
-        idle = cr_idle if response is None else cr_idle + lean_angles(response, yaws[1], cr.trunk_length)
+        idle = cr_idle + lean_angles(response, yaws[1], cr.trunk_length)
         cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), idle,
                                   rng, live[1], fps)
         seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
@@ -472,7 +472,7 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
                                                       np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle,
                                                       cg_sway, live[0], coupling))
 
-    cr_body, cg_body, response = with_response(build, rng, 1.0, fps, lag, coupling)
+    cr_body, cg_body, response = with_response(build, rng, np.ones(len(times)), fps, lag, coupling)
     return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps,
                        response)
 
@@ -528,9 +528,7 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
                                              (cg.trunk_length, cr.trunk_length))
 
     def build(response):
-        idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
-        if response is not None:
-            idle = idle + lean_angles(response, yaw, cr.trunk_length)
+        idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None] + lean_angles(response, yaw, cr.trunk_length)
         cr_body = solve_body(cr, BodyTargets(pelvis, rotation, spine_angles(curl, idle), feet, foot_rotation, knees))
         seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
         yaw0 = heading_towards(center[None], target[:1])[0]
@@ -579,11 +577,11 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
     foot_rotation = np.broadcast_to(rot_x(np.deg2rad(-80.0) * (1.0 - draw))[:, None], (frames, 2, 3, 3))
     # Knees forward and up: up while the legs lie along +Z or are drawn in, forward once standing.
     knees = np.broadcast_to(np.array([[0.2, 0.6, 1.0], [-0.2, 0.6, 1.0]]), (frames, 2, 3))
+
     def build(response):
         # Lying, the head rests on the floor: little idle motion, chin slightly tucked.
-        idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
-        if response is not None:
-            idle = idle + lean_angles(response, np.zeros(frames), cr.trunk_length)
+        idle = (cr_idle * (0.2 + 0.8 * sit_up)[:, None, None]
+                + lean_angles(response, np.zeros(frames), cr.trunk_length))
         angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
         angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
         cr_body = solve_body(cr, BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees))
