@@ -12,25 +12,27 @@ import pytest
 import scipy.linalg
 
 from kinpred.data.synth.probe import (FUTURE_FRAMES, PARTNER_FRAMES, PARTNER_JOINTS, PROBE_FRAMES, canonical_frames,
-                                      fit_probes, gains, pose_error_mm, probe_features, ridge_solutions, to_frame,
+                                      fit_probes, gains, pose_error_mm, probe_features, ridge_weights, to_frame,
                                       uprightness)
 from kinpred.skeleton.hhi import HHI_JOINT_NAMES
 
 J = {name: index for index, name in enumerate(HHI_JOINT_NAMES)}
 
 
-def test_ridge_weights_solve_the_normal_equations():
+def test_banded_ridge_weights_are_the_augmented_least_squares_solution():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(200, 6)) * np.array([1.0, 2.0, 0.5, 3.0, 1.0, 0.1]) + 4.0
     y = x @ rng.normal(size=(6, 3)) + rng.normal(size=(200, 3))
-    ridges = (1e-3, 0.1, 1.0)
-    solutions, mean, std = ridge_solutions(x, y, ridges)
+    penalties = [np.full(6, 1e-3), np.full(6, 1.0), np.array([1e-3, 1e-3, 1e-3, 0.1, 10.0, 10.0])]
+    solutions, mean, std = ridge_weights(x, y, penalties)
     np.testing.assert_allclose(mean, x.mean(0))
     np.testing.assert_allclose(std, x.std(0))
     z = (x - x.mean(0)) / x.std(0)
-    for ridge, weights in zip(ridges, solutions):
-        # (zᵀz + λ B I) w = zᵀ (y - ȳ): ridge on standardized inputs, the intercept the mean of y.
-        expected = scipy.linalg.solve(z.T @ z + ridge * len(x) * np.eye(6), z.T @ (y - y.mean(0)), assume_a="pos")
+    for penalty, weights in zip(penalties, solutions):
+        # min |z w - (y - ȳ)|² + B Σ λ_k w_k²: least squares on z stacked over sqrt(B λ) I, against zero targets.
+        augmented = np.vstack([z, np.diag(np.sqrt(penalty * len(x)))])
+        targets = np.vstack([y - y.mean(0), np.zeros((6, 3))])
+        expected = scipy.linalg.lstsq(augmented, targets)[0]
         np.testing.assert_allclose(weights, expected, rtol=1e-8, atol=1e-10)
 
 
@@ -126,3 +128,23 @@ def test_gains_find_what_drives_the_future_and_nothing_else(partner_drives, dela
     else:  # nothing to find: every probe at the noise floor, no gain beyond +-1%
         assert errors["CG"]["own"] == pytest.approx(floor, rel=0.02)
         assert abs(result["partner"]) < 0.01 and abs(result["delayed"]) < 0.01 and abs(result["oracle"]) < 0.01
+
+
+def test_partner_features_that_carry_nothing_cost_the_probe_almost_nothing():
+    """40 noise features beside an agent's own 20 informative ones, 1,000 training windows: with one ridge for all
+    features (partner_factors (1,), the probe before its partner blocks had their own) the partner probe errs 1.8%
+    more than the own one; each partner block penalized apart, validation damps the noise (-0.1%)."""
+    rng = np.random.default_rng(3)
+    maps = np.random.default_rng(7).normal(size=(20, 2 * 21 * 3)) * 0.05
+
+    def blocks(n):
+        own = rng.normal(size=(n, 20))
+        return {"own": own, "partner": rng.normal(size=(n, 40)), "delayed": rng.normal(size=(n, 4)),
+                "future": rng.normal(size=(n, 4)), "change": own @ maps + 0.3 * rng.normal(size=(n, 2 * 21 * 3))}
+
+    splits = [{"CG": blocks(n), "CR": blocks(n)} for n in (1000, 1000, 3000)]
+    one_ridge, banded = (gains(fit_probes(*splits, joints=21, **options))
+                         for options in ({"partner_factors": (1.0,)}, {}))
+    for agent in ("CG", "CR"):
+        assert one_ridge[agent]["partner"] < -0.01
+        assert abs(banded[agent]["partner"]) < 0.005

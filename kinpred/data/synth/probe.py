@@ -15,8 +15,10 @@ what pelvis-aligned MPJPE scores) from a few observed frames (PROBE_FRAMES befor
 - ``own+partner future``: an oracle, the partner's joints also at FUTURE_FRAMES of the agent's future: the most
   a linear map of the partner's joints can tell (a ceiling for the two probes above, not a predictor).
 
-Fitted on the train split, the ridge of each probe chosen (from RIDGES) on the validation split, scored
-on the test split: MPJPE (mm) averaged over the future frames and the non-pelvis joints. The gains are
+Fitted on the train split, scored on the test split, each probe's penalties chosen on the validation split
+(banded ridge: the agent's own features one ridge from RIDGES, each block of the partner's 1, 10 or 100 times it,
+PARTNER_FACTORS, so features that carry nothing are damped without damping the agent's own past with them):
+MPJPE (mm) averaged over the future frames and the non-pelvis joints. The gains are
 relative error reductions: ``partner`` = 1 - own+partner / own, ``delayed`` = 1 - own+delayed / own+partner,
 ``oracle`` = 1 - own+partner future / own.
 numpy only (the generator does not depend on training or evaluation).
@@ -24,6 +26,7 @@ numpy only (the generator does not depend on training or evaluation).
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +41,9 @@ PARTNER_FRAMES = PROBE_FRAMES
 FUTURE_FRAMES = tuple(range(0, 24, 3))
 # Ridge strengths (times the number of training windows) the validation split chooses from.
 RIDGES = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+# Each block of the partner's features is penalized 1, 10 or 100 times the agent's own ridge (banded ridge), so features
+# that carry nothing can be damped without damping the agent's past with them.
+PARTNER_FACTORS = (1.0, 10.0, 100.0)
 PROBES = ("own", "own+partner", "own+delayed partner", "own+partner future")
 _HIPS = (HHI_JOINT_NAMES.index("LeftUpLeg"), HHI_JOINT_NAMES.index("RightUpLeg"))
 _NECK = HHI_JOINT_NAMES.index("Neck")
@@ -101,26 +107,36 @@ def probe_features(cg: np.ndarray, cr: np.ndarray, observed: int, delay_frames: 
     return out
 
 
+PROBE_BLOCKS = {"own": ("own",), "own+partner": ("own", "partner"),
+                "own+delayed partner": ("own", "partner", "delayed"),
+                "own+partner future": ("own", "partner", "future")}
+
+
 def design(blocks: dict, probe: str) -> np.ndarray:
     """(B, K) the feature matrix of ``probe`` (one of PROBES)."""
-    parts = {"own": ("own",), "own+partner": ("own", "partner"),
-             "own+delayed partner": ("own", "partner", "delayed"),
-             "own+partner future": ("own", "partner", "future")}[probe]
-    return np.concatenate([blocks[part] for part in parts], axis=1)
+    return np.concatenate([blocks[part] for part in PROBE_BLOCKS[probe]], axis=1)
 
 
-def ridge_solutions(x: np.ndarray, y: np.ndarray, ridges=RIDGES) -> tuple[list[np.ndarray], np.ndarray,
-                                                                          np.ndarray]:
-    """Ridge weights (K, D) for each ridge, on standardized x (B, K); returns them with x's mean and std.
+def ridge_weights(x: np.ndarray, y: np.ndarray, penalties: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray,
+                                                                                   np.ndarray]:
+    """Ridge weights (K, D) on standardized x (B, K) for each (K,) penalty vector; returns them with x's mean and std.
 
-    One SVD serves every ridge: W = V diag(s / (s² + λ B)) Uᵀ (y - ȳ), an intercept ȳ added separately.
+    Column k's penalty λ_k (times B) may differ per column (banded ridge): (zᵀz + B diag(λ)) W = zᵀ (y - ȳ),
+    z = (x - mean) / std; predictions are z @ W + ȳ. One Gram matrix serves every penalty.
     """
     mean, std = x.mean(0), np.maximum(x.std(0), 1e-6)
     z = (x - mean) / std
-    u, s, vt = np.linalg.svd(z, full_matrices=False)
-    projected = u.T @ (y - y.mean(0))
-    solutions = [vt.T @ ((s / (s * s + ridge * len(x)))[:, None] * projected) for ridge in ridges]
-    return solutions, mean, std
+    gram, cross = z.T @ z, z.T @ (y - y.mean(0))
+    return [np.linalg.solve(gram + np.diag(penalty * len(x)), cross) for penalty in penalties], mean, std
+
+
+def band_penalties(blocks: dict, probe: str, partner_factors=PARTNER_FACTORS) -> list[np.ndarray]:
+    """The (K,) penalties a probe chooses from: the agent's own block one ridge λ of RIDGES, each partner block (its
+    past, its delayed or future frames) λ times one of ``partner_factors``, every combination."""
+    parts = PROBE_BLOCKS[probe]
+    widths = [blocks[part].shape[1] for part in parts]
+    return [np.repeat(ridge * np.array((1.0, *factors)), widths) for ridge in RIDGES
+            for factors in itertools.product(partner_factors, repeat=len(parts) - 1)]
 
 
 def pose_error_mm(change: np.ndarray, truth: np.ndarray, joints: int) -> float:
@@ -129,26 +145,30 @@ def pose_error_mm(change: np.ndarray, truth: np.ndarray, joints: int) -> float:
     return float(error[..., 1:].mean() * 1000.0)
 
 
-def fit_probes(train: dict, val: dict, test: dict, joints: int) -> dict:
-    """{"CG": {probe: test mm}, "CR": ...}: each probe fitted on ``train``, its ridge chosen on ``val``.
+def fit_probes(train: dict, val: dict, test: dict, joints: int, partner_factors=PARTNER_FACTORS) -> dict:
+    """{"CG": {probe: test mm}, "CR": ...}: each probe fitted on ``train``, its penalties chosen on ``val``.
 
-    train, val, test: :func:`probe_features` outputs.
+    train, val, test: :func:`probe_features` outputs; partner_factors: see :func:`band_penalties` ((1.0,): one
+    ridge for all features).
     """
     result = {}
     for agent in ("CG", "CR"):
         result[agent] = {}
         for probe in PROBES:
-            x = design(train[agent], probe)
-            y = train[agent]["change"]
-            solutions, mean, std = ridge_solutions(x, y)
-
-            def predict(blocks, weights):
-                return ((design(blocks, probe) - mean) / std) @ weights + y.mean(0)
-
-            scores = [pose_error_mm(predict(val[agent], w), val[agent]["change"], joints) for w in solutions]
-            best = solutions[int(np.argmin(scores))]
-            result[agent][probe] = pose_error_mm(predict(test[agent], best), test[agent]["change"], joints)
+            predict = best_probe(train[agent], val[agent], probe, joints, partner_factors)
+            result[agent][probe] = pose_error_mm(predict(test[agent]), test[agent]["change"], joints)
     return result
+
+
+def best_probe(train: dict, val: dict, probe: str, joints: int, partner_factors=PARTNER_FACTORS):
+    """``probe`` fitted on one agent's ``train`` blocks with the penalties that score best on ``val``; returns its
+    prediction, a function of blocks -> (B, F*J*3)."""
+    y = train["change"]
+    solutions, mean, std = ridge_weights(design(train, probe), y, band_penalties(train, probe, partner_factors))
+    z_val = (design(val, probe) - mean) / std
+    scores = [pose_error_mm(z_val @ weights + y.mean(0), val["change"], joints) for weights in solutions]
+    weights = solutions[int(np.argmin(scores))]
+    return lambda blocks: ((design(blocks, probe) - mean) / std) @ weights + y.mean(0)
 
 
 def gains(errors: dict) -> dict:
