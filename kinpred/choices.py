@@ -9,6 +9,8 @@ UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
 PRESETS: tuple[str, ...] = ("tiny", "demo", "full")
 # How evaluation combines N samples per window (kinpred.evaluation.evaluate); "best" is the oracle.
 AGGREGATES: tuple[str, ...] = ("mean", "median", "best")
+# A diffusion model's samplers (kinpred.models.diffusion.SAMPLERS).
+SAMPLER_NAMES: tuple[str, ...] = ("ddim", "ddpm")
 # An evaluation plan's split names and the data splits (kinpred.data.splits) they evaluate on.
 EVALUATION_SPLITS: dict[str, str] = {"test": "test", "val": "val", "generalization": "generalization_test"}
 # Parameter-free baselines (kinpred.training.run.baseline_run).

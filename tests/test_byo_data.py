@@ -112,6 +112,14 @@ def test_bandai_index_inspect_train_evaluate_export(bandai, tmp_path, capsys):
     assert list(row["mpjpe_mm"]) == ["person"]
     assert 1.0 < row["mpjpe_mm"]["person"]["avg"] < 1000.0  # plausible millimeters, not meters or 100x
     assert row["link_length_mm"]["person"]["mean_abs"] < 0.01  # an angle model keeps the links
+    rows = {}
+    for sampler in ("ddim", "ddpm"):
+        assert run_cli(capsys, "evaluate", "--run", run, "--data", bandai, "--out", tmp_path / f"{sampler}.json",
+                       "--sampler", sampler, "--steps", "3", "--samples", "2")[0] == 0
+        rows[sampler] = json.loads((tmp_path / f"{sampler}.json").read_text())
+        assert rows[sampler]["sampler"] == sampler and rows[sampler]["steps"] == 3
+    assert row["sampler"] == "ddim"  # the run's own (configs/cpu: [sample] sampler = "ddim")
+    assert rows["ddim"]["mpjpe_mm"]["person"]["avg"] != rows["ddpm"]["mpjpe_mm"]["person"]["avg"]
     code, out, _ = run_cli(capsys, "bench", "sample", "--run", run, "--steps", "2", "--threads", "1", "--json")
     assert code == 0 and json.loads(out)["latency_ms"]["ddim-2"] > 0.0  # one person: the run's agents, not a pair
     take = sorted(load_description(bandai / "dataset.toml").splits.test)[0]  # files in the root: group = take

@@ -144,6 +144,7 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nconfig = "c.toml"\n': "exactly one of",
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsplit = "train"\n': "split must be one of",
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsamples = true\n': "wrong type",
+        'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nsampler = "euler"\n': "sampler must be one of",
         'name = "x"\n[[entries]]\nname = "a"\nconfig = "missing.toml"\n': "not found",
         'name = "x"\n': "no [[entries]]",
         'name = "x"\nmirror = 1.5\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.mirror must be in [0, 1]",

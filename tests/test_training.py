@@ -282,6 +282,24 @@ def test_ablated_idd_without_a_skip_predicts_as_zero_vel(one_epoch_run):
         assert (plain.positions - reference.positions).abs().max() > 1e-3
 
 
+def test_evaluation_predicts_with_the_sampler_asked_for(one_epoch_run):
+    # evaluation's prediction against the model's DDIM (eta 0) and DDPM (eta 1) samplers called directly with the
+    # same noise; the two samplers predict differently, and no sampler named is the run's own
+    from kinpred.evaluation.evaluate import predict_future
+
+    run = one_epoch_run
+    cg, cr = smooth_windows().get(torch.arange(5))
+    predicted = {}
+    for sampler in ("ddim", "ddpm", None):
+        torch.manual_seed(3)
+        predicted[sampler] = predict_future(run, (cg, cr), 2, "mean", 4, False, sampler)[0]
+        torch.manual_seed(3)
+        direct = run.predict(cg, cr, samples=2, steps=4, sampler=sampler or run.default_sampler)
+        for state, reference in zip(predicted[sampler], direct):
+            torch.testing.assert_close(state.positions, reference.positions)
+    assert (predicted["ddim"][0].positions - predicted["ddpm"][0].positions).abs().max() > 1e-4
+
+
 def test_run_predict_aggregates_samples_in_feature_space(one_epoch_run):
     run = one_epoch_run
     cg, cr = smooth_windows().get(torch.arange(5))

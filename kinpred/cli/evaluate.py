@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from kinpred.choices import AGGREGATES, BASELINES, EVALUATION_SPLITS
+from kinpred.choices import AGGREGATES, BASELINES, EVALUATION_SPLITS, SAMPLER_NAMES
 from kinpred.cli.options import add_device_option, add_threads_option
 
 
@@ -23,6 +23,7 @@ def register(subparsers) -> None:
     parser.add_argument("--samples", type=int, default=1, help="predictions per window (default 1)")
     parser.add_argument("--aggregate", choices=AGGREGATES, default="mean",
                         help="combine the samples: mean, median, or best (an oracle: best of N vs ground truth)")
+    parser.add_argument("--sampler", choices=SAMPLER_NAMES, default=None, help="diffusion sampler (default: the run's)")
     parser.add_argument("--steps", type=int, default=None, help="sampler steps (default: the run's)")
     parser.add_argument("--ablate", choices=("network",), default=None,
                         help="network: the learned network's contribution zeroed (what is left: any linear or skip "
@@ -64,7 +65,7 @@ def run(args) -> int:
     indices = evaluation_indices(len(windows), args.max_windows, args.seed)
     row = evaluate(run_, windows, samples=args.samples, aggregate=args.aggregate, steps=args.steps,
                    delayed=args.delayed, batch_size=args.batch_size, split=args.split, indices=indices,
-                   seed=args.seed, ablate=args.ablate)
+                   seed=args.seed, ablate=args.ablate, sampler=args.sampler)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(row, indent=1) + "\n")
     print(format_row(row))

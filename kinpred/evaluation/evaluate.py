@@ -2,7 +2,7 @@
 
 The row's schema is fixed (see the README's "Evaluation" section)::
 
-    {"model", "representation", "rotations", "split", "samples", "aggregate", "steps", "delayed", "oracle",
+    {"model", "representation", "rotations", "split", "samples", "aggregate", "sampler", "steps", "delayed", "oracle",
      "windows", "fps", "ablate", "mpjpe_mm": {"CG": {"85", "330", "580", "750", "1000", "avg"}, "CR": {...}},
      (one key per agent, named by the dataset's roles; HHI-Assist: CG and CR)
      "best_of_n_mm", "apd_mm", "energy_score_mm": each {"CG": {the horizons}, "CR": ...} over the N samples,
@@ -148,7 +148,7 @@ def trace_links(names: Sequence[str], parents: Sequence[int]) -> list[int]:
 
 
 def predict_future(run, states: Sequence[AgentState], samples: int, aggregate: str, steps: int | None,
-                   delayed: bool) -> tuple[tuple[AgentState, ...], tuple[AgentState, ...]]:
+                   delayed: bool, sampler: str | None = None) -> tuple[tuple[AgentState, ...], tuple[AgentState, ...]]:
     """One prediction per window and agent, (B, F, ...), and the N samples it came from, (B, N, F, ...),
     from whole windows (B, T, ...), one state per agent.
 
@@ -156,10 +156,10 @@ def predict_future(run, states: Sequence[AgentState], samples: int, aggregate: s
     the sample closest to the ground truth (an oracle).
     """
     if aggregate != "best":
-        single, drawn = run.predict_with_samples(*states, samples=samples, steps=steps,
+        single, drawn = run.predict_with_samples(*states, samples=samples, steps=steps, sampler=sampler,
                                                  aggregates=(aggregate, "none"), delayed=delayed)
         return single, drawn
-    drawn = run.predict(*states, samples=samples, steps=steps, aggregate="none", delayed=delayed)
+    drawn = run.predict(*states, samples=samples, steps=steps, sampler=sampler, aggregate="none", delayed=delayed)
     observed = states[0].positions.shape[1] - drawn[0].positions.shape[2]
     best = tuple(best_of_n(s, truth.frames(slice(observed, None)).to(s.positions.device))
                  for s, truth in zip(drawn, states))
@@ -169,13 +169,13 @@ def predict_future(run, states: Sequence[AgentState], samples: int, aggregate: s
 def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int | None = None,
              delayed: bool = False, batch_size: int = 256, progress: bool = True, split: str | None = None,
              indices: torch.Tensor | None = None, seed: int = 0, trace_windows: int = 500,
-             ablate: str | None = None) -> dict:
+             ablate: str | None = None, sampler: str | None = None) -> dict:
     """Metrics of ``run`` on ``windows`` (a :class:`kinpred.data.WindowSet`), as the JSON row above.
 
     run: a :class:`kinpred.training.Run` (``load_run`` or ``baseline_run``); samples: N predictions per
     window, combined by ``aggregate`` (mean|median: a single prediction; best: the oracle best of N);
-    steps: sampler steps (None = the run's default); delayed: the partner observed longer (delayed
-    coupling); split: the split's name, recorded in the row; indices: (M,) the windows to evaluate
+    steps, sampler: the sampler's steps and kind (ddim | ddpm; None = the run's default); delayed: the
+    partner observed longer (delayed coupling); split: the split's name, recorded in the row; indices: (M,) the windows to evaluate
     (default all); seed: fixes the sampling noise and the trace's random windows without touching the
     caller's random state; ablate "network": the learned network's contribution zeroed (any linear or
     skip path is left; a model without one predicts the held last observed pose). The N samples also
@@ -216,7 +216,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
             scored = states if recorded is None else tuple(
                 AgentState(positions, state.root_translation, state.local_rotations, state.offsets)
                 for positions, state in zip(recorded, states))
-            predicted, drawn = predict_future(run, states, samples, aggregate, steps, delayed)
+            predicted, drawn = predict_future(run, states, samples, aggregate, steps, delayed, sampler)
             for agent, (accumulator, truth, prediction) in enumerate(zip(accumulators, states, predicted)):
                 accumulator.add(prediction, truth, protocol.observed, parents,
                                 in_trace[start:start + batch_size], scored[agent].positions)
@@ -242,6 +242,7 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
         "split": split,
         "samples": samples,
         "aggregate": aggregate,
+        "sampler": (sampler or run.default_sampler) if run.model.is_stochastic else None,
         "steps": (steps or run.default_steps) if run.model.is_stochastic else None,
         "delayed": delayed,
         "oracle": aggregate == "best",

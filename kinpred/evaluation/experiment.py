@@ -26,6 +26,7 @@ A plan is a TOML file::
     delayed = false           # evaluate with the partner observed longer (delayed coupling)
     samples = 1
     aggregate = "mean"        # mean | median | best (best is the oracle best of N)
+    sampler = "ddim"          # ddim | ddpm (omit: the run's default)
     steps = 10                # sampler steps (omit: the run's default)
     paper = "Zero-Vel"        # the paper's row to print beside this one (kinpred.evaluation.paper)
     compare = "IDD positions" # optional: the entry this one is compared with (delayed, generalization)
@@ -43,7 +44,7 @@ from pathlib import Path
 
 import torch
 
-from kinpred.choices import EVALUATION_SPLITS
+from kinpred.choices import EVALUATION_SPLITS, SAMPLER_NAMES
 from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.evaluation.evaluate import AGGREGATES, evaluate
@@ -62,6 +63,7 @@ class PlanEntry:
     delayed: bool = False
     samples: int = 1
     aggregate: str = "mean"
+    sampler: str | None = None
     steps: int | None = None
     paper: str | None = None
     compare: str | None = None
@@ -91,7 +93,7 @@ class Plan:
 
 
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
-                "aggregate": str, "steps": int, "paper": str, "compare": str}
+                "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
                "epochs": int, "mirror": (int, float), "max_train_windows": int, "max_val_windows": int,
                "animate": str, "protocol": dict, "defaults": dict, "sweep": dict, "entries": list}
@@ -129,6 +131,9 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
                            f"got {values['split']!r}", path=path)
     if values.get("aggregate", "mean") not in AGGREGATES:
         raise KinpredError(f"{where}.aggregate must be one of {', '.join(AGGREGATES)}", path=path)
+    if values.get("sampler", "ddim") not in SAMPLER_NAMES:
+        raise KinpredError(f"{where}.sampler must be one of {', '.join(SAMPLER_NAMES)}, got {values['sampler']!r}",
+                           path=path)
     if values.get("samples", 1) < 1 or values.get("steps", 1) < 1:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
     return PlanEntry(**values)
@@ -310,7 +315,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
         indices = evaluation_indices(len(split_windows), plan.max_eval_windows, plan.seed)
         row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
                        delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
-                       indices=indices, seed=plan.seed)
+                       indices=indices, seed=plan.seed, sampler=entry.sampler)
         budget = None if entry.baseline is not None else training_budget(out_dir / "runs" / entry.run_key)
         rows.append({"name": entry.name, "paper": entry.paper, "compare": entry.compare,
                      "baseline": entry.baseline is not None, "training": budget,
@@ -394,7 +399,7 @@ def predict_example_window(results: PlanResults, plan: Plan) -> ExampleWindow | 
         torch.manual_seed(plan.seed)
         aggregate = "mean" if entry.aggregate == "best" else entry.aggregate
         predicted, _ = predict_future(results.runs[name], truth, entry.samples, aggregate, entry.steps,
-                                      entry.delayed)
+                                      entry.delayed, entry.sampler)
     return ExampleWindow(entry, results.runs[name], windows, index, truth,
                          tuple(state.to("cpu") for state in predicted))
 

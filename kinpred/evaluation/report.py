@@ -287,8 +287,13 @@ def _single(row: dict) -> str:
     """How the row's single prediction was formed."""
     if row.get("oracle"):
         return "best of N (oracle)"
-    steps = "" if row["steps"] is None else f", {row['steps']} sampler steps"
+    steps = "" if row["steps"] is None else f", {_sampling(row)}"
     return f"{row['aggregate']} of {row['samples']}{steps}" if row["samples"] > 1 else f"one sample{steps}"
+
+
+def _sampling(row: dict) -> str:
+    """The row's sampler and steps, "DDIM-2" (rows written before the sampler was recorded: "2 sampler steps")."""
+    return f"{row['sampler'].upper()}-{row['steps']}" if row.get("sampler") else f"{row['steps']} sampler steps"
 
 
 def _interaction_table(rows: Sequence[dict], source: DataSource) -> str:
@@ -321,11 +326,11 @@ def _training(row: dict) -> list[str]:
 
 
 def _settings_table(rows: Sequence[dict]) -> str:
-    header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "steps",
+    header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "sampler",
               "delayed", "training updates", "training s"]
     lines = [[row["name"], row["model"], row_representation(row), row["split"], str(row["windows"]),
               str(row["samples"]), row["aggregate"] + (" (oracle)" if row.get("oracle") else ""),
-              "–" if row["steps"] is None else str(row["steps"]), "yes" if row.get("delayed") else "no"]
+              "–" if row["steps"] is None else _sampling(row), "yes" if row.get("delayed") else "no"]
              + _training(row) for row in rows]
     return ("## Settings of each row\n\nTraining: the run's optimizer updates and the wall-clock seconds of its "
             "training epochs (validation and checkpoints excluded) on this machine.\n\n"
