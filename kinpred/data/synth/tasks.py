@@ -425,6 +425,34 @@ def caregiver_steps(times: np.ndarray, progress: np.ndarray, feet0: np.ndarray, 
     return foot_steps(times, feet0, feet0 + shift, step_times, rng.uniform(0.5, 0.8), rng.uniform(0.05, 0.09))
 
 
+@dataclass(frozen=True)
+class CaregiverStance:
+    """Where and how a family's caregiver stands to assist: its feet around ``center`` (3,) ``width`` m apart,
+    staggered by ``stagger`` m, stepping by ``shift`` (3,) as the receiver rises, facing ``yaw`` (None: towards
+    the receiver's contact points), leaning back by up to ``pull_back`` radians while it pulls."""
+
+    center: np.ndarray
+    width: float
+    stagger: float
+    shift: np.ndarray
+    pull_back: float
+    yaw: float | None = None
+
+
+def assisting_caregiver(cg: Subject, couple: Couple, cr_body: Pose, style: str, near_side: str,
+                        stance: CaregiverStance, idle: np.ndarray, sway: np.ndarray, rng: np.random.Generator,
+                        live: Liveliness, fps: float, coupling: float) -> Pose:
+    """The caregiver's solved trunk and legs (every family's): it keeps the receiver's contact points
+    (:func:`lean_target`, as :func:`caregiver_view` sees them) in reach from ``stance`` and steps as the receiver
+    rises; ``idle`` (F, 4, 3) and ``sway`` (F, 3) from :func:`coupled_idle`."""
+    seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
+    yaw = heading_towards(stance.center[None], target[:1])[0] if stance.yaw is None else stance.yaw
+    feet0 = stance_feet(stance.center, yaw, stance.width, stance.stagger, cg.ankle_height)
+    feet = caregiver_steps(couple.times, seen, feet0, stance.shift, rng, coupling)
+    return solve_body(cg, caregiver_body(cg, couple, feet, np.full((len(couple.times), 2), yaw), target,
+                                         stance.pull_back, idle, sway, live, coupling))
+
+
 # ----------------------------------------------------------------------------------------------- families
 
 def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, fps: float,
@@ -464,13 +492,10 @@ def sit_to_stand(cg: Subject, cr: Subject, style: str, rng: np.random.Generator,
         idle = cr_idle + lean_angles(response, yaws[1], cr.trunk_length)
         cr_body = seated_receiver(cr, times, pelvis, flexion, cr_feet, np.array([toe_out, -toe_out]), idle,
                                   rng, live[1], fps)
-        seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
-        yaw0 = heading_towards(center[None], target[:1])[0]
-        feet0 = stance_feet(center, yaw0, rng.uniform(0.22, 0.38), rng.uniform(-0.15, 0.15), cg.ankle_height)
-        cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
-        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((len(times), 2), yaw0), target,
-                                                      np.deg2rad(15.0 if style == "lever" else 6.0), cg_idle,
-                                                      cg_sway, live[0], coupling))
+        stance = CaregiverStance(center, width=rng.uniform(0.22, 0.38), stagger=rng.uniform(-0.15, 0.15), shift=shift,
+                                 pull_back=np.deg2rad(15.0 if style == "lever" else 6.0))
+        return cr_body, assisting_caregiver(cg, couple, cr_body, style, near_side, stance, cg_idle, cg_sway, rng,
+                                            live[0], fps, coupling)
 
     cr_body, cg_body, response = with_response(build, rng, np.ones(len(times)), fps, lag, coupling)
     return finish_arms(style, cg_body, cr_body, resting_hands(cr_body, "thighs"), couple, near_side, rng, live, fps,
@@ -530,14 +555,11 @@ def lay_to_sit(cg: Subject, cr: Subject, style: str, rng: np.random.Generator, f
     def build(response):
         idle = cr_idle * (0.2 + 0.8 * sit_up)[:, None, None] + lean_angles(response, yaw, cr.trunk_length)
         cr_body = solve_body(cr, BodyTargets(pelvis, rotation, spine_angles(curl, idle), feet, foot_rotation, knees))
-        seen, target = caregiver_view(couple, lean_target(style, cr_body, near_side), fps, coupling)
-        yaw0 = heading_towards(center[None], target[:1])[0]
-        feet0 = stance_feet(center, yaw0, rng.uniform(0.25, 0.4), rng.uniform(-0.15, 0.15), cg.ankle_height)
-        shift = np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)])
-        cg_feet = caregiver_steps(times, seen, feet0, shift, rng, coupling)
-        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.full((frames, 2), yaw0), target,
-                                                      np.deg2rad(10.0 if style == "hug" else 5.0), cg_idle,
-                                                      cg_sway, live[0], coupling))
+        stance = CaregiverStance(center, width=rng.uniform(0.25, 0.4), stagger=rng.uniform(-0.15, 0.15),
+                                 shift=np.array([rng.uniform(-0.05, 0.1), 0.0, rng.uniform(0.1, 0.25)]),
+                                 pull_back=np.deg2rad(10.0 if style == "hug" else 5.0))
+        return cr_body, assisting_caregiver(cg, couple, cr_body, style, near_side, stance, cg_idle, cg_sway, rng,
+                                            live[0], fps, coupling)
 
     cr_body, cg_body, response = with_response(build, rng, sit_up, fps, lag, coupling)
     rest = resting_hands(cr_body, "chest" if style == "full" else "sides")
@@ -585,13 +607,11 @@ def lay_to_stand(cg: Subject, cr: Subject, rng: np.random.Generator, fps: float,
         angles = spine_angles((1.0 - pelvis_share) * trunk_lean / 0.55, idle)
         angles[:, 2, 1] += np.deg2rad(12.0) * (1.0 - sit_up)
         cr_body = solve_body(cr, BodyTargets(pelvis, rot_x(pitch), angles, feet, foot_rotation, knees))
-        center = np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)])
-        seen, target = caregiver_view(couple, lean_target("axilla", cr_body, "Right"), fps, coupling)
-        feet0 = stance_feet(center, 0.0, rng.uniform(0.3, 0.45), rng.uniform(-0.2, 0.2), cg.ankle_height)
-        cg_feet = caregiver_steps(times, seen, feet0, np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), rng,
-                                  coupling)
-        return cr_body, solve_body(cg, caregiver_body(cg, couple, cg_feet, np.zeros((frames, 2)), target, 0.0,
-                                                      cg_idle, cg_sway, live[0], coupling))
+        stance = CaregiverStance(np.array([rng.uniform(-0.1, 0.1), 0.0, -rng.uniform(0.35, 0.5)]),
+                                 width=rng.uniform(0.3, 0.45), stagger=rng.uniform(-0.2, 0.2),
+                                 shift=np.array([0.0, 0.0, feet_z * rng.uniform(0.7, 1.0)]), pull_back=0.0, yaw=0.0)
+        return cr_body, assisting_caregiver(cg, couple, cr_body, "axilla", "Right", stance, cg_idle, cg_sway, rng,
+                                            live[0], fps, coupling)
 
     cr_body, cg_body, response = with_response(build, rng, sit_up, fps, lag, coupling)
     return finish_arms("axilla", cg_body, cr_body, resting_hands(cr_body, "sides"), couple, "Right", rng, live,
