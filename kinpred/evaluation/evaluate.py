@@ -175,11 +175,11 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     run: a :class:`kinpred.training.Run` (``load_run`` or ``baseline_run``); samples: N predictions per
     window, combined by ``aggregate`` (mean|median: a single prediction; best: the oracle best of N);
     steps, sampler: the sampler's steps and kind (ddim | ddpm; None = the run's default); delayed: the
-    partner observed longer (delayed coupling); split: the split's name, recorded in the row; indices: (M,) the windows to evaluate
-    (default all); seed: fixes the sampling noise and the trace's random windows without touching the
-    caller's random state; ablate "network": the learned network's contribution zeroed (any linear or
-    skip path is left; a model without one predicts the held last observed pose). The N samples also
-    give best_of_n_mm (an oracle), apd_mm and energy_score_mm (kinpred.evaluation.probabilistic).
+    partner observed longer (delayed coupling); split: the split's name, recorded in the row; indices: (M,)
+    the windows to evaluate (default all); seed: fixes the sampling noise and the trace's random windows
+    without touching the caller's random state; ablate "network": the learned network's contribution zeroed
+    (any linear or skip path is left; a model without one predicts the held last observed pose). The N
+    samples also give best_of_n_mm (an oracle), apd_mm and energy_score_mm (kinpred.evaluation.probabilistic).
     """
     if ablate not in (None, "network"):
         raise KinpredError(f"unknown ablation {ablate!r}; expected 'network'")
