@@ -139,3 +139,11 @@ def test_clip_x0_bounds_every_estimate_but_the_last():
                                torch.full_like(x_T, 2.0))
     identity = ddim_sample(DummyEps(), schedule, x_T, steps=10, clip_x0=lambda x0: x0)
     torch.testing.assert_close(identity, ddim_sample(DummyEps(), schedule, x_T, steps=10))
+
+
+def test_the_command_line_offers_every_sampler_the_model_has():
+    # kinpred.choices lists the samplers without importing torch (for --help); it must name the model's own
+    from kinpred.choices import SAMPLER_NAMES
+    from kinpred.models.diffusion import SAMPLERS
+
+    assert sorted(SAMPLER_NAMES) == sorted(SAMPLERS)
