@@ -141,9 +141,14 @@ def test_clip_x0_bounds_every_estimate_but_the_last():
     torch.testing.assert_close(identity, ddim_sample(DummyEps(), schedule, x_T, steps=10))
 
 
-def test_the_command_line_offers_every_sampler_the_model_has():
-    # kinpred.choices lists the samplers without importing torch (for --help); it must name the model's own
+def test_the_command_line_and_the_config_offer_every_sampler_the_model_has():
+    # kinpred.choices lists the samplers without importing torch (for --help), the config's [sample] types them for
+    # its checks: both must name the model's own
+    import typing
+
     from kinpred.choices import SAMPLER_NAMES
     from kinpred.models.diffusion import SAMPLERS
+    from kinpred.training.config import SampleConfig
 
-    assert sorted(SAMPLER_NAMES) == sorted(SAMPLERS)
+    config_names = typing.get_args(typing.get_type_hints(SampleConfig)["sampler"])
+    assert sorted(SAMPLER_NAMES) == sorted(SAMPLERS) == sorted(config_names)
