@@ -27,6 +27,7 @@ numpy only (the generator does not depend on training or evaluation).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -117,9 +118,10 @@ def design(blocks: dict, probe: str) -> np.ndarray:
     return np.concatenate([blocks[part] for part in PROBE_BLOCKS[probe]], axis=1)
 
 
-def ridge_weights(x: np.ndarray, y: np.ndarray, penalties: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray,
+def ridge_weights(x: np.ndarray, y: np.ndarray, penalties: list[np.ndarray]) -> tuple[Iterator[np.ndarray], np.ndarray,
                                                                                    np.ndarray]:
-    """Ridge weights (K, D) on standardized x (B, K) for each (K,) penalty vector; returns them with x's mean and std.
+    """Ridge weights (K, D) on standardized x (B, K) for each (K,) penalty vector, in order; returns an iterator over
+    them (each solved when reached, so a caller keeps only the ones it needs) with x's mean and std.
 
     Column k's penalty λ_k (times B) may differ per column (banded ridge): (zᵀz + B diag(λ)) W = zᵀ (y - ȳ),
     z = (x - mean) / std; predictions are z @ W + ȳ. One Gram matrix serves every penalty.
@@ -127,7 +129,7 @@ def ridge_weights(x: np.ndarray, y: np.ndarray, penalties: list[np.ndarray]) -> 
     mean, std = x.mean(0), np.maximum(x.std(0), 1e-6)
     z = (x - mean) / std
     gram, cross = z.T @ z, z.T @ (y - y.mean(0))
-    return [np.linalg.solve(gram + np.diag(penalty * len(x)), cross) for penalty in penalties], mean, std
+    return (np.linalg.solve(gram + np.diag(penalty * len(x)), cross) for penalty in penalties), mean, std
 
 
 def band_penalties(blocks: dict, probe: str, partner_factors=PARTNER_FACTORS) -> list[np.ndarray]:
@@ -166,8 +168,7 @@ def best_probe(train: dict, val: dict, probe: str, joints: int, partner_factors=
     y = train["change"]
     solutions, mean, std = ridge_weights(design(train, probe), y, band_penalties(train, probe, partner_factors))
     z_val = (design(val, probe) - mean) / std
-    scores = [pose_error_mm(z_val @ weights + y.mean(0), val["change"], joints) for weights in solutions]
-    weights = solutions[int(np.argmin(scores))]
+    weights = min(solutions, key=lambda w: pose_error_mm(z_val @ w + y.mean(0), val["change"], joints))
     return lambda blocks: ((design(blocks, probe) - mean) / std) @ weights + y.mean(0)
 
 
