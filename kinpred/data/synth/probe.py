@@ -118,8 +118,8 @@ def design(blocks: dict, probe: str) -> np.ndarray:
     return np.concatenate([blocks[part] for part in PROBE_BLOCKS[probe]], axis=1)
 
 
-def ridge_weights(x: np.ndarray, y: np.ndarray, penalties: list[np.ndarray]) -> tuple[Iterator[np.ndarray], np.ndarray,
-                                                                                   np.ndarray]:
+def ridge_weights(x: np.ndarray, y: np.ndarray,
+                  penalties: list[np.ndarray]) -> tuple[Iterator[np.ndarray], np.ndarray, np.ndarray]:
     """Ridge weights (K, D) on standardized x (B, K) for each (K,) penalty vector, in order; returns an iterator over
     them (each solved when reached, so a caller keeps only the ones it needs) with x's mean and std.
 
