@@ -149,6 +149,8 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         'name = "x"\n': "no [[entries]]",
         'name = "x"\nmirror = 1.5\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.mirror must be in [0, 1]",
         'name = "x"\nepochs = 0\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.epochs must be at least 1",
+        'name = "x"\nweight_decay = -1\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n':
+            "plan.weight_decay must be non-negative",
     }
     for number, (text, message) in enumerate(cases.items()):
         plan = _write_plan(tmp_path / f"plan{number}.toml", text)
@@ -201,15 +203,16 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
             assert long.epochs == 6 * load_config(entry.config).train.epochs
 
 
-def test_a_plan_overrides_the_epochs_and_the_mirrored_share_of_every_run(tmp_path):
+def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_every_run(tmp_path):
     from kinpred.evaluation.experiment import entry_config, load_plan
+    from kinpred.training import load_config
 
     config = tmp_path / "run.toml"
     config.write_text('name = "run"\n[model]\nname = "simlpe"\n[train]\nepochs = 3\nmirror = 0.25\nlr = 0.002\n')
     entry = '[[entries]]\nname = "a"\nconfig = "run.toml"\n'
     plain = load_plan(_write_plan(tmp_path / "plain.toml", entry))
-    longer = load_plan(_write_plan(tmp_path / "longer.toml", f"epochs = 18\nmirror = 1\n{entry}"))
-    assert (entry_config(plain.entries[0], plain).train.epochs, entry_config(plain.entries[0], plain).train.mirror) \
-        == (3, 0.25)
+    longer = load_plan(_write_plan(tmp_path / "longer.toml", f"epochs = 18\nmirror = 1\nweight_decay = 1\n{entry}"))
+    assert entry_config(plain.entries[0], plain).train == load_config(config).train  # no override: the config's own
     train = entry_config(longer.entries[0], longer).train
-    assert (train.epochs, train.mirror, train.lr) == (18, 1.0, 0.002)
+    assert (train.epochs, train.mirror, train.weight_decay, train.lr) == (18, 1.0, 1.0, 0.002)
+    assert isinstance(train.weight_decay, float)

@@ -9,6 +9,7 @@ A plan is a TOML file::
     batch_size = 256          # evaluation batch
     epochs = 3                # optional: overrides every run config's train.epochs
     mirror = 0.5              # optional: overrides every run config's train.mirror (the share mirrored, 0-1)
+    weight_decay = 0.5        # optional: overrides every run config's train.weight_decay
     max_train_windows = 4000  # optional: overrides every run config's data.max_train_windows
     max_val_windows = 64      # optional: overrides every run config's data.max_val_windows
     animate = "IDD 6D + FK"   # optional: the entry whose prediction the GIF shows
@@ -84,6 +85,7 @@ class Plan:
     batch_size: int = 256
     epochs: int | None = None
     mirror: float | None = None
+    weight_decay: float | None = None
     max_train_windows: int | None = None
     max_val_windows: int | None = None
     animate: str | None = None
@@ -95,7 +97,7 @@ class Plan:
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
-               "epochs": int, "mirror": (int, float), "max_train_windows": int, "max_val_windows": int,
+               "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int, "max_val_windows": int,
                "animate": str, "protocol": dict, "defaults": dict, "sweep": dict, "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
@@ -174,7 +176,8 @@ def load_plan(path: str | Path) -> Plan:
 
 
 def _check_overrides(document: dict, path: Path) -> None:
-    """Each run-config key the plan sets (PLAN_OVERRIDES) within the range a run config allows; mirror as a float."""
+    """Each run-config key the plan sets (PLAN_OVERRIDES) within the range a run config allows; mirror and
+    weight_decay as floats."""
     from kinpred.training.config import range_violation
 
     for section, key in PLAN_OVERRIDES:
@@ -182,8 +185,9 @@ def _check_overrides(document: dict, path: Path) -> None:
         if must is not None:
             raise KinpredError(f"plan.{key} must be {must} (it sets every run's {section}.{key}), "
                                f"got {document[key]!r}", path=path)
-    if "mirror" in document:
-        document["mirror"] = float(document["mirror"])
+    for key in ("mirror", "weight_decay"):
+        if key in document:
+            document[key] = float(document[key])
 
 
 def evaluation_protocol(plan: Plan):
@@ -194,7 +198,8 @@ def evaluation_protocol(plan: Plan):
 
 
 # The run-config keys a plan may set for every run, (section, key); the plan's field has the key's name.
-PLAN_OVERRIDES = (("train", "epochs"), ("train", "mirror"), ("data", "max_train_windows"), ("data", "max_val_windows"))
+PLAN_OVERRIDES = (("train", "epochs"), ("train", "mirror"), ("train", "weight_decay"), ("data", "max_train_windows"),
+                  ("data", "max_val_windows"))
 
 
 def plan_overrides(plan: Plan) -> dict[str, dict]:
