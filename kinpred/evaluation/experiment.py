@@ -97,8 +97,9 @@ class Plan:
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
-               "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int, "max_val_windows": int,
-               "animate": str, "protocol": dict, "defaults": dict, "sweep": dict, "entries": list}
+               "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int,
+               "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
+               "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
 
@@ -176,17 +177,18 @@ def load_plan(path: str | Path) -> Plan:
 
 
 def _check_overrides(document: dict, path: Path) -> None:
-    """Each run-config key the plan sets (PLAN_OVERRIDES) within the range a run config allows; mirror and
-    weight_decay as floats."""
+    """Each run-config key the plan sets (PLAN_OVERRIDES) within the range a run config allows; those a plan may
+    write as an int or a float (_PLAN_TYPES) as floats."""
     from kinpred.training.config import range_violation
 
     for section, key in PLAN_OVERRIDES:
-        must = range_violation(section, key, document[key]) if key in document else None
+        if key not in document:
+            continue
+        must = range_violation(section, key, document[key])
         if must is not None:
             raise KinpredError(f"plan.{key} must be {must} (it sets every run's {section}.{key}), "
                                f"got {document[key]!r}", path=path)
-    for key in ("mirror", "weight_decay"):
-        if key in document:
+        if _PLAN_TYPES[key] == (int, float):
             document[key] = float(document[key])
 
 
