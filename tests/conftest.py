@@ -1,7 +1,13 @@
 """Fixtures shared by the test files."""
 
-import pytest
-import torch
+import os
+
+# One OpenMP thread for torch in every test process and in the commands the tests start (they inherit the
+# environment): the suite runs one worker per core (pyproject.toml), and its tiny models gain nothing from more.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
 
 
 @pytest.fixture
