@@ -6,8 +6,8 @@ import os
 # environment): the suite runs one worker per core (pyproject.toml), and its tiny models gain nothing from more.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import pytest  # noqa: E402
-import torch  # noqa: E402
+import pytest
+import torch
 
 
 @pytest.fixture

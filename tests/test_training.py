@@ -349,6 +349,21 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
     assert float(off["link_length"]) < 1e-5  # angles decoded by FK keep the subject's link lengths
     assert torch.isclose(off["loss"], off["fk_position"] + 2 * off["geodesic"] + 3 * off["feature_velocity"]
                          + 4 * off["link_length"])
+    # The terms decode only the frames they read: the same values as the whole window decoded, then sliced
+    # (the velocity term from the last observed frame on).
+    from kinpred.losses import fk_position_loss, fk_velocity_loss
+
+    velocity_weights = LossWeights(diffusion=0.0, fk_position=1.0, fk_velocity=1.0)
+    sliced = window_losses(Echo(0.3), codec, normalizer, velocity_weights, (cg, cr), mask, PROTOCOL.observed)
+    features, transform = codec.encode(cg, cr)
+    estimate = Echo(0.3)(normalizer.normalize(features), mask)[1]
+    whole = codec.decode(normalizer.denormalize(estimate), cg.offsets, cr.offsets, transform)
+    future, since_last = slice(PROTOCOL.observed, None), slice(PROTOCOL.observed - 1, None)
+    position = sum(fk_position_loss(p.frames(future), t.frames(future)) for p, t in zip(whole, (cg, cr))) / 2
+    velocity = sum(fk_velocity_loss(p.frames(since_last), t.frames(since_last)) for p, t in zip(whole, (cg, cr))) / 2
+    assert torch.isclose(sliced["fk_position"], position, rtol=1e-5)
+    assert torch.isclose(sliced["fk_velocity"], velocity, rtol=1e-5)
+    assert float(velocity) > 1e-4
 
 
 def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(one_epoch_run):

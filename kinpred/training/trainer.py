@@ -107,15 +107,18 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     joint_space = {"fk_position": weights.fk_position, "fk_velocity": weights.fk_velocity,
                    "geodesic": weights.geodesic, "link_length": weights.link_length}
     if any(joint_space.values()):
-        decoded = codec.decode(normalizer.denormalize(estimate), *(state.offsets for state in states), transform)
-        future = slice(observed, None)
+        # Only the frames the terms read are decoded (each frame decodes alone): the future, and for the velocity
+        # term the last observed frame, from which siMLPe's velocity loss starts.
+        first = observed - 1 if weights.fk_velocity else observed
+        decoded = codec.decode(normalizer.denormalize(estimate[:, first:]), *(state.offsets for state in states),
+                               transform)
+        states = tuple(state.frames(slice(first, None)) for state in states)
+        future = slice(observed - first, None)
         pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, states)]
         if weights.fk_position:
             terms["fk_position"] = sum(fk_position_loss(p, t) for p, t in pairs) / len(pairs)
-        if weights.fk_velocity:   # from the last observed frame on, as siMLPe's velocity loss
-            since_last = slice(observed - 1, None)
-            terms["fk_velocity"] = sum(fk_velocity_loss(p.frames(since_last), t.frames(since_last))
-                                       for p, t in zip(decoded, states)) / len(states)
+        if weights.fk_velocity:
+            terms["fk_velocity"] = sum(fk_velocity_loss(p, t) for p, t in zip(decoded, states)) / len(states)
         if weights.geodesic:
             if pairs[0][0].local_rotations is None:
                 raise KinpredError(f"losses.geodesic needs an angle representation, "
