@@ -191,16 +191,15 @@ paper = "Const-Vel"
 def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
     from pathlib import Path
 
-    from kinpred.evaluation.experiment import load_plan
-    from kinpred.training import load_config
+    from kinpred.evaluation.experiment import entry_config, load_plan
 
     experiments = Path(__file__).parents[1] / "configs" / "experiments"
     long, demo = load_plan(experiments / "cpu_long.toml"), load_plan(experiments / "demo.toml")
     assert [(e.name, e.config, e.baseline, e.samples) for e in long.entries] == \
         [(e.name, e.config, e.baseline, e.samples) for e in demo.entries]
-    for entry in long.entries:
+    for entry, demo_entry in zip(long.entries, demo.entries):
         if entry.config is not None:
-            assert long.epochs == 6 * load_config(entry.config).train.epochs
+            assert entry_config(entry, long).train.epochs == 6 * entry_config(demo_entry, demo).train.epochs
 
 
 def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_every_run(tmp_path):
@@ -216,3 +215,26 @@ def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_
     train = entry_config(longer.entries[0], longer).train
     assert (train.epochs, train.mirror, train.weight_decay, train.lr) == (18, 1.0, 1.0, 0.002)
     assert isinstance(train.weight_decay, float)
+    # An entry's own epochs beat the plan's; the plan's other overrides still reach it.
+    own = load_plan(_write_plan(tmp_path / "own.toml", f"epochs = 18\nmirror = 1\n{entry}epochs = 7\n"))
+    train = entry_config(own.entries[0], own).train
+    assert (train.epochs, train.mirror, train.lr) == (7, 1.0, 0.002)
+
+
+def test_an_entrys_epochs_are_refused_on_a_baseline_below_one_and_between_entries_of_one_run(tmp_path):
+    from kinpred.errors import KinpredError
+    from kinpred.evaluation.experiment import load_plan
+
+    (tmp_path / "run.toml").write_text('name = "run"\n[model]\nname = "simlpe"\n')
+    run = '[[entries]]\nname = "{}"\nconfig = "run.toml"\nepochs = {}\n'
+    cases = {
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nepochs = 2\n': "entries[0].epochs must be at least 1",
+        run.format("a", 0): "entries[0].epochs must be at least 1",
+        run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of other epochs",
+    }
+    for number, (text, message) in enumerate(cases.items()):
+        plan = _write_plan(tmp_path / f"plan{number}.toml", text)
+        with pytest.raises(KinpredError) as error:
+            load_plan(plan)
+        assert message in str(error.value) and str(plan) in str(error.value)
+    assert len(load_plan(_write_plan(tmp_path / "same.toml", run.format("a", 2) + run.format("b", 2))).entries) == 2

@@ -13,7 +13,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("demo", help="generate data, train, evaluate, export and report (make demo)")
     parser.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)")
     parser.add_argument("--preset", default="demo", help="generator preset: tiny, demo or full (default demo)")
-    parser.add_argument("--epochs", type=int, default=None, help="override the CPU configs' epochs")
+    parser.add_argument("--epochs", type=int, default=None,
+                        help="every learned model's epochs (default: the demo plan's budgets)")
     parser.add_argument("--max-train-windows", type=int, default=None,
                         help="override the CPU configs' training windows")
     parser.add_argument("--max-eval-windows", type=int, default=None,

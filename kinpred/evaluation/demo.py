@@ -35,9 +35,10 @@ DEMO_PLAN = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "d
 
 @dataclass(frozen=True)
 class DemoSettings:
-    """preset: the generator preset; epochs, max_train_windows, max_val_windows: override the plan's (None:
-    the plan's or the CPU configs'); max_eval_windows: override the plan's evaluation subset; steps: the
-    sampler steps of every entry (None: the runs' own)."""
+    """preset: the generator preset; epochs: every learned entry's (None: the plan's budgets);
+    max_train_windows, max_val_windows: override the plan's (None: the plan's or the CPU configs');
+    max_eval_windows: override the plan's evaluation subset; steps: the sampler steps of every entry (None: the
+    runs' own)."""
 
     preset: str = "demo"
     seed: int = 0
@@ -137,11 +138,15 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
         raise KinpredError("the demo plan is missing (kinpred demo runs from a clone of the repository)",
                            path=settings.plan)
     plan = load_plan(settings.plan)
-    overrides = {key: getattr(settings, key) for key in ("epochs", "max_train_windows", "max_val_windows",
-                                                         "max_eval_windows") if getattr(settings, key) is not None}
+    overrides = {key: getattr(settings, key) for key in ("max_train_windows", "max_val_windows", "max_eval_windows")
+                 if getattr(settings, key) is not None}
+    entries = plan.entries
     if settings.steps is not None:
-        overrides["entries"] = tuple(dataclasses.replace(entry, steps=settings.steps) for entry in plan.entries)
-    plan = dataclasses.replace(plan, seed=settings.seed, **overrides)
+        entries = tuple(dataclasses.replace(entry, steps=settings.steps) for entry in entries)
+    if settings.epochs is not None:  # every learned entry, in place of the plan's budgets
+        entries = tuple(entry if entry.config is None else dataclasses.replace(entry, epochs=settings.epochs)
+                        for entry in entries)
+    plan = dataclasses.replace(plan, seed=settings.seed, entries=entries, **overrides)
     if settings.preset not in PRESETS:
         raise KinpredError(f"unknown preset {settings.preset!r}; expected one of {', '.join(PRESETS)}")
     _stage(1, f"dataset: generating preset {settings.preset!r} into {out_dir / 'data'} (reused if present)",

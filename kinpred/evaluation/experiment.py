@@ -31,8 +31,10 @@ A plan is a TOML file::
     steps = 10                # sampler steps (omit: the run's default)
     paper = "Zero-Vel"        # the paper's row to print beside this one (kinpred.evaluation.paper)
     compare = "IDD positions" # optional: the entry this one is compared with (delayed, generalization)
+    epochs = 6                # optional: this entry's run trains for so many epochs (beats the plan's epochs)
 
-Entries that name the same config share one run, trained once into ``<out>/runs/<config stem>``.
+Entries that name the same config share one run, trained once into ``<out>/runs/<config stem>``; they must
+agree on ``epochs``.
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ class PlanEntry:
     steps: int | None = None
     paper: str | None = None
     compare: str | None = None
+    epochs: int | None = None
 
     @property
     def run_key(self) -> str:
@@ -95,7 +98,7 @@ class Plan:
 
 
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
-                "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str}
+                "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str, "epochs": int}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
                "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int,
                "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
@@ -139,6 +142,8 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
                            path=path)
     if values.get("samples", 1) < 1 or values.get("steps", 1) < 1:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
+    if values.get("epochs", 1) < 1 or "epochs" in values and "baseline" in values:
+        raise KinpredError(f"{where}.epochs must be at least 1, and only for a run config", path=path)
     return PlanEntry(**values)
 
 
@@ -168,6 +173,11 @@ def load_plan(path: str | Path) -> Plan:
     for entry in entries:
         if entry.compare is not None and entry.compare not in names:
             raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
+    epochs_by_run = {}
+    for entry in entries:
+        if epochs_by_run.setdefault(entry.run_key, entry.epochs) != entry.epochs:
+            raise KinpredError(f"entry {entry.name!r} shares the run {entry.run_key!r} with an entry of other "
+                               "epochs (one run per config)", path=path)
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
     _check_overrides(document, path)
@@ -214,11 +224,15 @@ def plan_overrides(plan: Plan) -> dict[str, dict]:
 
 
 def entry_config(entry: PlanEntry, plan: Plan):
-    """The entry's RunConfig with the plan's overrides (:func:`plan_overrides`) applied."""
+    """The entry's RunConfig with the plan's overrides (:func:`plan_overrides`) applied, then the entry's
+    epochs."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
-    for section, values in plan_overrides(plan).items():
+    overrides = plan_overrides(plan)
+    if entry.epochs is not None:
+        overrides.setdefault("train", {})["epochs"] = entry.epochs
+    for section, values in overrides.items():
         config = dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **values)})
     return config
 
