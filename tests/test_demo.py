@@ -66,10 +66,12 @@ def test_demo_on_tiny_data_writes_report_export_and_measured_findings(tmp_path, 
         assert np.array_equal(table.extra_columns["predicted"], np.r_[np.zeros(24), np.ones(24)])
 
 
-def test_demo_cli_rejects_an_unknown_preset_in_one_line(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--preset", "huge"]) == 2
-    error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and "huge" in error[-1]
+def test_demo_cli_rejects_an_unknown_preset_and_no_epochs_in_one_line(tmp_path, capsys):
+    for extra, word in ((["--preset", "huge"], "huge"), (["--epochs", "0"], "epochs must be at least 1")):
+        assert main(["demo", "--out", str(tmp_path / "demo"), *extra]) == 2
+        error = capsys.readouterr().err.strip().splitlines()
+        assert len(error) == 1 and word in error[-1]
+        assert not (tmp_path / "demo").exists()  # refused before anything is generated
 
 
 def test_demo_refuses_data_of_other_settings_foreign_data_and_runs_without_data(tmp_path, capsys):

@@ -138,6 +138,8 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
         raise KinpredError("the demo plan is missing (kinpred demo runs from a clone of the repository)",
                            path=settings.plan)
     plan = load_plan(settings.plan)
+    if settings.epochs is not None and settings.epochs < 1:
+        raise KinpredError(f"epochs must be at least 1, got {settings.epochs}")
     overrides = {key: getattr(settings, key) for key in ("max_train_windows", "max_val_windows", "max_eval_windows")
                  if getattr(settings, key) is not None}
     entries = plan.entries
