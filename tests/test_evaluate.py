@@ -139,6 +139,8 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
     from kinpred.errors import KinpredError
     from kinpred.evaluation.experiment import load_plan
 
+    (tmp_path / "run.toml").write_text('name = "run"\n[model]\nname = "simlpe"\n')
+    run = '[[entries]]\nname = "{}"\nconfig = "run.toml"\nepochs = {}\n'
     cases = {
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncolour = 1\n': "unknown key entries[0].colour",
         'name = "x"\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\nconfig = "c.toml"\n': "exactly one of",
@@ -151,12 +153,17 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         'name = "x"\nepochs = 0\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n': "plan.epochs must be at least 1",
         'name = "x"\nweight_decay = -1\n[[entries]]\nname = "a"\nbaseline = "zero_vel"\n':
             "plan.weight_decay must be non-negative",
+        # An entry's own epochs: not on a baseline, at least 1, and one value per shared run.
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nepochs = 2\n': "entries[0].epochs must be at least 1",
+        run.format("a", 0): "entries[0].epochs must be at least 1",
+        run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of other epochs",
     }
     for number, (text, message) in enumerate(cases.items()):
         plan = _write_plan(tmp_path / f"plan{number}.toml", text)
         with pytest.raises(KinpredError) as error:
             load_plan(plan)
         assert message in str(error.value) and str(plan) in str(error.value)
+    assert len(load_plan(_write_plan(tmp_path / "same.toml", run.format("a", 2) + run.format("b", 2))).entries) == 2
 
 
 def test_experiment_of_baselines_writes_results_report_and_plots(dataset, tmp_path):
@@ -219,22 +226,3 @@ def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_
     own = load_plan(_write_plan(tmp_path / "own.toml", f"epochs = 18\nmirror = 1\n{entry}epochs = 7\n"))
     train = entry_config(own.entries[0], own).train
     assert (train.epochs, train.mirror, train.lr) == (7, 1.0, 0.002)
-
-
-def test_an_entrys_epochs_are_refused_on_a_baseline_below_one_and_between_entries_of_one_run(tmp_path):
-    from kinpred.errors import KinpredError
-    from kinpred.evaluation.experiment import load_plan
-
-    (tmp_path / "run.toml").write_text('name = "run"\n[model]\nname = "simlpe"\n')
-    run = '[[entries]]\nname = "{}"\nconfig = "run.toml"\nepochs = {}\n'
-    cases = {
-        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nepochs = 2\n': "entries[0].epochs must be at least 1",
-        run.format("a", 0): "entries[0].epochs must be at least 1",
-        run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of other epochs",
-    }
-    for number, (text, message) in enumerate(cases.items()):
-        plan = _write_plan(tmp_path / f"plan{number}.toml", text)
-        with pytest.raises(KinpredError) as error:
-            load_plan(plan)
-        assert message in str(error.value) and str(plan) in str(error.value)
-    assert len(load_plan(_write_plan(tmp_path / "same.toml", run.format("a", 2) + run.format("b", 2))).entries) == 2

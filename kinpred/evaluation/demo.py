@@ -28,6 +28,7 @@ from kinpred.evaluation.experiment import ExampleWindow, load_plan, predict_exam
 from kinpred.evaluation.report import Finding, findings, markdown_table, write_report
 from kinpred.representations import representation_label
 from kinpred.skeleton import AgentState
+from kinpred.training.config import range_violation
 
 FIT_VERDICTS = {None: "– (not fitted)", True: "yes", False: "**NO**"}
 DEMO_PLAN = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "demo.toml"
@@ -138,8 +139,9 @@ def run_demo(out_dir: str | Path = "runs/demo", settings: DemoSettings = DemoSet
         raise KinpredError("the demo plan is missing (kinpred demo runs from a clone of the repository)",
                            path=settings.plan)
     plan = load_plan(settings.plan)
-    if settings.epochs is not None and settings.epochs < 1:
-        raise KinpredError(f"epochs must be at least 1, got {settings.epochs}")
+    must = None if settings.epochs is None else range_violation("train", "epochs", settings.epochs)
+    if must is not None:
+        raise KinpredError(f"epochs must be {must}, got {settings.epochs}")
     overrides = {key: getattr(settings, key) for key in ("max_train_windows", "max_val_windows", "max_eval_windows")
                  if getattr(settings, key) is not None}
     entries = plan.entries

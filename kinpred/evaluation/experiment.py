@@ -120,6 +120,8 @@ def _checked(table: dict, types: dict, where: str, path: Path) -> dict:
 
 
 def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
+    from kinpred.training.config import range_violation
+
     values = {**defaults, **_checked(table, _ENTRY_TYPES, where, path)}
     if "name" not in values:
         raise KinpredError(f"{where} has no name", path=path)
@@ -142,7 +144,7 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
                            path=path)
     if values.get("samples", 1) < 1 or values.get("steps", 1) < 1:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
-    if values.get("epochs", 1) < 1 or "epochs" in values and "baseline" in values:
+    if "epochs" in values and ("baseline" in values or range_violation("train", "epochs", values["epochs"])):
         raise KinpredError(f"{where}.epochs must be at least 1, and only for a run config", path=path)
     return PlanEntry(**values)
 
@@ -170,11 +172,10 @@ def load_plan(path: str | Path) -> Plan:
     names = [entry.name for entry in entries]
     if len(set(names)) != len(names):
         raise KinpredError("entry names must be unique", path=path)
+    epochs_by_run = {}
     for entry in entries:
         if entry.compare is not None and entry.compare not in names:
             raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
-    epochs_by_run = {}
-    for entry in entries:
         if epochs_by_run.setdefault(entry.run_key, entry.epochs) != entry.epochs:
             raise KinpredError(f"entry {entry.name!r} shares the run {entry.run_key!r} with an entry of other "
                                "epochs (one run per config)", path=path)
