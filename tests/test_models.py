@@ -170,6 +170,18 @@ def test_a_wide_tcd_has_the_hidden_width_of_idd_and_still_ignores_the_partner():
     torch.testing.assert_close(_cg_prediction(tcd, window, plain(2)), _cg_prediction(tcd, changed, plain(2)))
 
 
+def test_a_fractional_width_narrows_the_mean_path():
+    """mean_path_width = 0.3 over A·D = 16 features: round(4.8) = 5 hidden features, counted by hand as above
+    (fc_in A·(D + 1) → 5, each block a T × T temporal FC and a LayerNorm over 5, fc_out 5 → A·D); it predicts
+    every agent's window."""
+    blocks, hidden = 2, 5
+    config = IDDConfig.fast(mean_path_blocks=blocks, mean_path_width=0.3, **TINY)
+    mean_path = build_model("idd", config, D, SLICES, O, F).mean_path
+    by_hand = (A * (D + 1) * hidden + hidden) + blocks * (T * T + T + 2 * hidden) + (hidden * A * D + A * D)
+    assert sum(p.numel() for p in mean_path.parameters()) == by_hand
+    assert mean_path(torch.randn(3, T, A, D), plain(3)).shape == (3, T, A, D)
+
+
 def test_a_gated_mean_path_tells_an_observed_frame_from_a_held_copy():
     """With mean_path_gated, fc_in sees x·m and x·(1 − m) in separate channels: weights that read only the held
     channel ignore a change of an observed entry and follow a change of a held one (the ungated input, x and m,
@@ -196,6 +208,8 @@ def test_a_gated_mean_path_tells_an_observed_frame_from_a_held_copy():
 def test_mean_path_width_or_groups_out_of_range_is_refused():
     with pytest.raises(KinpredError, match="mean_path_width"):
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0, **TINY), D, SLICES, O, F)
+    with pytest.raises(KinpredError, match="leaves no hidden feature of 16"):   # round(0.02 · 16) = 0
+        build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_width=0.02, **TINY), D, SLICES, O, F)
     with pytest.raises(KinpredError, match="mean_path_groups"):
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=0, **TINY), D, SLICES, O, F)
     with pytest.raises(KinpredError, match=r"temporal groups must be in \[1, 16\]"):   # A·D = 16 hidden features

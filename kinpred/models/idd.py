@@ -59,9 +59,10 @@ class IDDConfig:
     network learns E[x_0 | condition] slowly: at a CPU budget, its x̂_0 from pure noise was no better than 0).
     Its gradient comes from its own loss only (it is detached in x̂_0).
     mean_path_blocks: siMLPe blocks of the mean path (0 = none; time_basis "future" needs one).
-    mean_path_width: the mean path's hidden features per feature it predicts (kinpred.models.mean_path); TCD
-    with 2 has a two-agent IDD's hidden width. mean_path_gated: its input holds observed values and held copies
-    in separate channels (for delayed coupling, where a frame is observed for one agent and held for the other).
+    mean_path_width: the mean path's hidden features per feature it predicts (kinpred.models.mean_path; > 0, a
+    fraction narrows it); TCD with 2 has a two-agent IDD's hidden width. mean_path_gated: its input holds
+    observed values and held copies in separate channels (for delayed coupling, where a frame is observed for one
+    agent and held for the other).
     mean_path_groups: temporal FCs per mean-path block, one per group of its hidden features (1: siMLPe's one
     shared FC; kinpred.models.mean_path).
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
@@ -93,7 +94,7 @@ class IDDConfig:
     condition_skip: bool = False
     dropout: float = 0.1
     mean_path_blocks: int = 0
-    mean_path_width: int = 1
+    mean_path_width: float = 1.0
     mean_path_gated: bool = False
     mean_path_groups: int = 1
     clip_x0: str = "range"
@@ -120,8 +121,8 @@ class IDDConfig:
             raise KinpredError("idd: time_basis = 'future' and mean_path_blocks > 0 go together")
         if self.mean_path_blocks < 0:
             raise KinpredError(f"idd: mean_path_blocks must be >= 0, got {self.mean_path_blocks}")
-        if self.mean_path_width < 1:
-            raise KinpredError(f"idd: mean_path_width must be >= 1, got {self.mean_path_width}")
+        if self.mean_path_width <= 0:
+            raise KinpredError(f"idd: mean_path_width must be > 0, got {self.mean_path_width}")
         if self.mean_path_groups < 1:
             raise KinpredError(f"idd: mean_path_groups must be >= 1, got {self.mean_path_groups}")
         if self.condition_skip and self.time_basis == "future":

@@ -7,8 +7,10 @@ On the held window (every unobserved frame = the agent's last observed one; B, T
 
 With interaction, the spatial axis holds both agents' features (A·D + A), so each agent's forecast sees its
 partner; without (TCD) the agents are folded into the batch. ``width`` multiplies the hidden features (the
-spatial FCs' output, what the blocks normalize over): TCD with width A has the hidden width of IDD over A
-agents, the control that separates seeing the partner from having more hidden features. With ``gated``, the
+spatial FCs' output, what the blocks normalize over; rounded): TCD with width A has the hidden width of IDD over
+A agents, the control that separates seeing the partner from having more hidden features; a fraction makes the
+path narrower than what it predicts, and cheaper per update (the blocks' cost grows with the hidden width, the
+spatial FCs' with its product with the features). With ``gated``, the
 input holds an entry's observed value and its held copy in separate channels (x·m, x·(1 − m), m), so the
 near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds.
 With ``groups`` G > 1 each block's temporal FC is one per group of hidden features (siMLPe shares one over all),
@@ -23,6 +25,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from kinpred.errors import KinpredError
 from kinpred.models.dct import dct_matrix
 from kinpred.models.simlpe import MLPBlock
 
@@ -31,12 +34,15 @@ class MeanPath(nn.Module):
     """The correction (B, T, A, D) to a prior (the held window, or Const-Vel) from the held window
     (B, T, A, D) and the mask (B, T, A); zero at first."""
 
-    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True, width: int = 1,
-                 gated: bool = False, groups: int = 1):
+    def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True,
+                 width: float = 1.0, gated: bool = False, groups: int = 1):
         super().__init__()
         self.interaction, self.gated = interaction, gated
         seen = agents if interaction else 1
-        features, hidden = seen * dim, width * seen * dim
+        features = seen * dim
+        hidden = round(width * features)
+        if hidden < 1:
+            raise KinpredError(f"mean path: width {width} leaves no hidden feature of {features}")
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
         self.fc_in = nn.Linear(seen * ((2 if gated else 1) * dim + 1), hidden)
         self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, groups) for _ in range(blocks)))
