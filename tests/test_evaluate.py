@@ -196,17 +196,31 @@ paper = "Const-Vel"
 
 
 def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
+    """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and IDD positions' long
+    config is the demo's but for its 16-block mean path, its epochs and its mirrored share (the plan's)."""
     from pathlib import Path
 
     from kinpred.evaluation.experiment import entry_config, load_plan
+    from kinpred.training.config import config_to_dict
 
     experiments = Path(__file__).parents[1] / "configs" / "experiments"
     long, demo = load_plan(experiments / "cpu_long.toml"), load_plan(experiments / "demo.toml")
-    assert [(e.name, e.config, e.baseline, e.samples) for e in long.entries] == \
-        [(e.name, e.config, e.baseline, e.samples) for e in demo.entries]
+    assert [(e.name, e.baseline, e.samples) for e in long.entries] == \
+        [(e.name, e.baseline, e.samples) for e in demo.entries]
     for entry, demo_entry in zip(long.entries, demo.entries):
-        if entry.config is not None:
-            assert entry_config(entry, long).train.epochs == 6 * entry_config(demo_entry, demo).train.epochs
+        if entry.config is None:
+            continue
+        config, demo_config = entry_config(entry, long), entry_config(demo_entry, demo)
+        if entry.config == demo_entry.config:
+            assert config.train.epochs == 6 * demo_config.train.epochs
+            continue
+        assert (entry.config.name, demo_entry.config.name) == ("idd_position_long.toml", "idd_position.toml")
+        own, demos = config_to_dict(config), config_to_dict(demo_config)
+        assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
+        for document in (own, demos):
+            del document["name"], document["train"]["epochs"], document["train"]["mirror"]
+        assert own == demos
+        assert config.train.mirror == long.mirror
 
 
 def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_every_run(tmp_path):
