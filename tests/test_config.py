@@ -71,6 +71,12 @@ def test_none_values_are_left_out_and_load_as_none(tmp_path):
     ('[sample]\nsampler = "plms"\n', "sample.sampler must be one of"),
     ('[data]\nmax_train_windows = 1.5\n', "data.max_train_windows must be int"),
     ('[model]\nname = "gpt"\n', "model.name must be one of"),
+    # model values are checked when the config is read (not after the data are loaded), against its window
+    ('[model]\nname = "idd"\nmean_path_width = 0\n', "idd: mean_path_width must be > 0"),
+    ('[model]\nname = "simlpe"\nblocks = 0\n', "simlpe: blocks must be >= 1"),
+    ('[data]\nobserved = 10\nfuture = 20\n[model]\nname = "simlpe"\n', "future 20 > observed 10"),
+    ('[data]\nfuture = 6\n[model]\nname = "idd"\ntime_basis = "future"\nmean_path_blocks = 2\ndct_coefficients = 8\n',
+     r"dct_coefficients must be in \[1, 6\] with time_basis 'future'"),
     ('[losses]\nfk_position = -1.0\n', "fk_position must be a finite number >= 0"),
     ('seed = 1.5\n', "seed must be an integer"),
     ('[train\nepochs = 2\n', "not valid TOML"),

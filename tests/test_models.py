@@ -75,7 +75,7 @@ def test_constant_velocity_with_a_fading_velocity_by_hand():
     with pytest.raises(KinpredError, match="decay"):
         constant_velocity(window, mask, decay=0.0)
     with pytest.raises(KinpredError, match="prior_velocity_decay"):
-        IDDConfig.fast(prior_velocity_decay=0.9).validate(T)      # only with the Const-Vel prior
+        IDDConfig.fast(prior_velocity_decay=0.9).validate(O, F)   # only with the Const-Vel prior
 
 
 def test_baselines_follow_a_delayed_mask():

@@ -22,6 +22,9 @@ from kinpred.models.simlpe import SiMLPe, SiMLPeConfig
 class BaselineConfig:
     """Zero-Vel and Const-Vel have no parameters."""
 
+    def validate(self, observed: int, future: int) -> None:
+        """Nothing to check: any window suits a baseline."""
+
 
 MODEL_CONFIGS = {"idd": IDDConfig, "simlpe": SiMLPeConfig, "zero_vel": BaselineConfig,
                  "const_vel": BaselineConfig}

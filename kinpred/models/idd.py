@@ -110,7 +110,9 @@ class IDDConfig:
                     mean_path_blocks=8, clip_x0="none")
         return cls(**{**fast, **overrides})
 
-    def validate(self, frames: int) -> None:
+    def validate(self, observed: int, future: int) -> None:
+        """Refuses values out of range and combinations IDD cannot build for windows of observed + future frames."""
+        frames = observed + future
         if self.tokens not in ("joint", "scalar"):
             raise KinpredError(f"idd: tokens must be 'joint' or 'scalar', got {self.tokens!r}")
         if self.time_basis not in ("frames", "dct", "future"):
@@ -149,6 +151,9 @@ class IDDConfig:
                 raise KinpredError(f"idd: {name} must be >= 1, got {getattr(self, name)}")
         if self.step_embedding % 2 or self.frame_embedding % 2:
             raise KinpredError("idd: step_embedding and frame_embedding must be even")
+        if self.time_basis == "future" and self.dct_coefficients > future:
+            raise KinpredError(f"idd: dct_coefficients must be in [1, {future}] with time_basis 'future', "
+                               f"got {self.dct_coefficients}")
 
 
 def sinusoidal_embedding(positions: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
@@ -339,10 +344,7 @@ class IDD(Predictor):
                  agents: int = 2):
         super().__init__()
         frames = observed + future
-        config.validate(frames)
-        if config.time_basis == "future" and config.dct_coefficients > future:
-            raise KinpredError(f"idd: dct_coefficients must be in [1, {future}] with time_basis 'future', "
-                               f"got {config.dct_coefficients}")
+        config.validate(observed, future)
         self.config, self.dim, self.agents, self.frames, self.observed = config, dim, agents, frames, observed
         self.schedule = NoiseSchedule(config.schedule, config.steps)
         positions = frames if config.time_basis == "frames" else config.dct_coefficients

@@ -35,7 +35,11 @@ class SiMLPeConfig:
     velocity: bool = True
     loss: str = "joint_l2"
 
-    def validate(self) -> None:
+    def validate(self, observed: int, future: int) -> None:
+        """Refuses values out of range and windows siMLPe cannot predict (more future than observed frames)."""
+        if future > observed:
+            raise KinpredError(f"simlpe predicts at most as many frames as it observes: future {future} > "
+                               f"observed {observed}")
         if self.blocks < 1:
             raise KinpredError(f"simlpe: blocks must be >= 1, got {self.blocks}")
         if self.loss not in ("joint_l2", "mse"):
@@ -104,10 +108,7 @@ class SiMLPe(Predictor):
     def __init__(self, config: SiMLPeConfig, dim: int, observed: int, future: int, agents: int = 2,
                  token_slices: Sequence[slice] | None = None):
         super().__init__()
-        config.validate()
-        if future > observed:
-            raise KinpredError(f"simlpe predicts at most as many frames as it observes: future {future} > "
-                               f"observed {observed}")
+        config.validate(observed, future)
         self.config, self.dim, self.agents = config, dim, agents
         self.observed, self.future = observed, future
         features = agents * dim

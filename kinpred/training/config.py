@@ -205,6 +205,10 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
         raise KinpredError(f"model.name must be one of {', '.join(map(repr, MODEL_CONFIGS))}, "
                            f"got {model_name!r}", path=path)
     model = dataclass_from_dict(MODEL_CONFIGS[model_name], model_table, "model", path)
+    try:   # refused here, naming the file, not after the data are loaded
+        model.validate(sections["data"].observed, sections["data"].future)
+    except KinpredError as error:
+        raise KinpredError(error.message, path=path) from None
     losses = dataclass_from_dict(LossWeights, document.get("losses", {}), "losses", path)
     return RunConfig(model_name=model_name, model=model, losses=losses, **top, **sections)
 
