@@ -63,7 +63,10 @@ class SpatialLayerNorm(nn.Module):
 
 class GroupedTemporalFC(nn.Module):
     """One temporal FC (T, T) per group of consecutive spatial features of x (B, S, T): ``groups`` groups whose
-    sizes differ by at most one (feature s is in group ⌊s·G / S⌋), each initialized as siMLPe's FC."""
+    sizes differ by at most one (feature s is in group ⌊s·G / S⌋), each initialized as siMLPe's FC.
+
+    The groups are padded with a zero feature to one size m and mapped by one batched matrix product over the G
+    groups (a training update of IDD with 16 groups took 1.5x as long with a (T, T) matrix gathered per feature)."""
 
     def __init__(self, features: int, frames: int, groups: int):
         super().__init__()
@@ -71,10 +74,20 @@ class GroupedTemporalFC(nn.Module):
         for weight in self.weight.data:
             nn.init.xavier_uniform_(weight, gain=1e-8)
         self.bias = nn.Parameter(torch.zeros(groups, frames))
-        self.register_buffer("group_of", torch.arange(features) * groups // features, persistent=False)
+        group_of = torch.arange(features) * groups // features
+        sizes = torch.bincount(group_of, minlength=groups)
+        slot = torch.arange(features) - (torch.cumsum(sizes, 0) - sizes)[group_of]   # its place in its group
+        members = torch.full((groups, int(sizes.max())), features)                   # `features`: the zero one
+        members[group_of, slot] = torch.arange(features)
+        self.register_buffer("members", members, persistent=False)                   # (G, m) feature indices
+        self.register_buffer("place", group_of * members.shape[1] + slot, persistent=False)   # (S,) into G·m
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.einsum("bst,sut->bsu", x, self.weight[self.group_of]) + self.bias[self.group_of]
+        (b, _, t), (groups, size) = x.shape, self.members.shape
+        grouped = torch.cat([x, x.new_zeros(b, 1, t)], dim=1)[:, self.members]        # (B, G, m, T)
+        grouped = grouped.transpose(0, 1).reshape(groups, b * size, t)
+        out = torch.baddbmm(self.bias[:, None], grouped, self.weight.transpose(1, 2))  # (G, B·m, T)
+        return out.view(groups, b, size, t).transpose(0, 1).reshape(b, groups * size, t)[:, self.place]
 
 
 class MLPBlock(nn.Module):
