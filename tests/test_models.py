@@ -235,6 +235,14 @@ def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
                            for b in range(2)])
     torch.testing.assert_close(block.temporal_fc(x), by_hand)
     torch.testing.assert_close(block(x), x + block.norm(by_hand))
+    # the padded batched product (group 2 has a zero slot) passes the same gradients back as the per-feature map
+    x.requires_grad_(True)
+    probe = torch.randn(2, features, frames, generator=g)
+    by_feature = torch.stack([torch.stack([weight[group_of[s]] @ x[b, s] + bias[group_of[s]] for s in range(features)])
+                              for b in range(2)])
+    expected = torch.autograd.grad((by_feature * probe).sum(), (x, weight, bias))
+    for got, want in zip(torch.autograd.grad((block.temporal_fc(x) * probe).sum(), (x, weight, bias)), expected):
+        torch.testing.assert_close(got, want)
     assert set(dict(MLPBlock(features, frames).named_parameters())) == {
         "temporal_fc.weight", "temporal_fc.bias", "norm.scale", "norm.shift"}
     grouped = build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=4, **TINY), D, SLICES, O, F)
