@@ -117,8 +117,6 @@ class IDDConfig:
             raise KinpredError(f"idd: tokens must be 'joint' or 'scalar', got {self.tokens!r}")
         if self.time_basis not in ("frames", "dct", "future"):
             raise KinpredError(f"idd: time_basis must be 'frames', 'dct' or 'future', got {self.time_basis!r}")
-        if self.time_basis != "frames" and not 1 <= self.dct_coefficients <= frames:
-            raise KinpredError(f"idd: dct_coefficients must be in [1, {frames}], got {self.dct_coefficients}")
         if (self.time_basis == "future") != (self.mean_path_blocks > 0):
             raise KinpredError("idd: time_basis = 'future' and mean_path_blocks > 0 go together")
         if self.mean_path_blocks < 0:
@@ -151,8 +149,9 @@ class IDDConfig:
                 raise KinpredError(f"idd: {name} must be >= 1, got {getattr(self, name)}")
         if self.step_embedding % 2 or self.frame_embedding % 2:
             raise KinpredError("idd: step_embedding and frame_embedding must be even")
-        if self.time_basis == "future" and self.dct_coefficients > future:
-            raise KinpredError(f"idd: dct_coefficients must be in [1, {future}] with time_basis 'future', "
+        span = future if self.time_basis == "future" else frames   # the frames the DCT runs over
+        if self.time_basis != "frames" and not 1 <= self.dct_coefficients <= span:
+            raise KinpredError(f"idd: dct_coefficients must be in [1, {span}] with time_basis {self.time_basis!r}, "
                                f"got {self.dct_coefficients}")
 
 
