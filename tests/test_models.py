@@ -228,7 +228,7 @@ def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
     with torch.no_grad():
         block.temporal_fc.weight.copy_(torch.randn(3, frames, frames, generator=g))
         block.temporal_fc.bias.copy_(torch.randn(3, frames, generator=g))
-    x = torch.randn(2, features, frames, generator=g)
+    x = torch.randn(2, features, frames, generator=g, requires_grad=True)
     group_of = [0, 0, 0, 1, 1, 1, 2, 2]   # ⌊s·3 / 8⌋
     weight, bias = block.temporal_fc.weight, block.temporal_fc.bias
     by_hand = torch.stack([torch.stack([weight[group_of[s]] @ x[b, s] + bias[group_of[s]] for s in range(features)])
@@ -236,11 +236,8 @@ def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
     torch.testing.assert_close(block.temporal_fc(x), by_hand)
     torch.testing.assert_close(block(x), x + block.norm(by_hand))
     # the padded batched product (group 2 has a zero slot) passes the same gradients back as the per-feature map
-    x.requires_grad_(True)
     probe = torch.randn(2, features, frames, generator=g)
-    by_feature = torch.stack([torch.stack([weight[group_of[s]] @ x[b, s] + bias[group_of[s]] for s in range(features)])
-                              for b in range(2)])
-    expected = torch.autograd.grad((by_feature * probe).sum(), (x, weight, bias))
+    expected = torch.autograd.grad((by_hand * probe).sum(), (x, weight, bias))
     for got, want in zip(torch.autograd.grad((block.temporal_fc(x) * probe).sum(), (x, weight, bias)), expected):
         torch.testing.assert_close(got, want)
     assert set(dict(MLPBlock(features, frames).named_parameters())) == {
