@@ -196,8 +196,9 @@ paper = "Const-Vel"
 
 
 def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
-    """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and IDD positions' long
-    config is the demo's but for its 16-block mean path, its epochs and its mirrored share (the plan's)."""
+    """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and a long config is the
+    demo's but for one temporal FC per mean-path block (the demo's: 16 grouped), its mirrored share and weight decay
+    (the plan's); IDD 6D + FK's trains 6x its demo epochs, IDD positions' also has a 16-block mean path."""
     from pathlib import Path
 
     from kinpred.evaluation.experiment import entry_config, load_plan
@@ -214,13 +215,18 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
         if entry.config == demo_entry.config:
             assert config.train.epochs == 6 * demo_config.train.epochs
             continue
-        assert (entry.config.name, demo_entry.config.name) == ("idd_position_long.toml", "idd_position.toml")
+        assert entry.config.name == demo_entry.config.name.replace(".toml", "_long.toml")
         own, demos = config_to_dict(config), config_to_dict(demo_config)
-        assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
+        assert (own["model"].pop("mean_path_groups"), demos["model"].pop("mean_path_groups")) == (1, 16)
+        if entry.name == "IDD positions":
+            assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
+        else:
+            assert config.train.epochs == 6 * demo_config.train.epochs
         for document in (own, demos):
             del document["name"], document["train"]["epochs"], document["train"]["mirror"]
+            del document["train"]["weight_decay"]
         assert own == demos
-        assert config.train.mirror == long.mirror
+        assert (config.train.mirror, config.train.weight_decay) == (long.mirror, long.weight_decay)
 
 
 def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_every_run(tmp_path):
