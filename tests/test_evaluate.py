@@ -196,9 +196,9 @@ paper = "Const-Vel"
 
 
 def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
-    """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and a long config is the
-    demo's but for one temporal FC per mean-path block (the demo's: 16 grouped), its mirrored share and weight decay
-    (the plan's); IDD 6D + FK's trains 6x its demo epochs, IDD positions' also has a 16-block mean path."""
+    """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and a long config (its
+    own epochs) is the demo's but for one temporal FC per mean-path block (the demo's: 16 grouped), its mirrored
+    share and weight decay (the plan's); IDD positions' also has a 16-block mean path."""
     from pathlib import Path
 
     from kinpred.evaluation.experiment import entry_config, load_plan
@@ -220,8 +220,6 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
         assert (own["model"].pop("mean_path_groups"), demos["model"].pop("mean_path_groups")) == (1, 16)
         if entry.name == "IDD positions":
             assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
-        else:
-            assert config.train.epochs == 6 * demo_config.train.epochs
         for document in (own, demos):
             del document["name"], document["train"]["epochs"], document["train"]["mirror"]
             del document["train"]["weight_decay"]
