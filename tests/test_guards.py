@@ -1,6 +1,7 @@
 """Guards: no model sees the future, and the divergence guard covers non-finite gradients of a finite loss.
 
-No peeking: every model (IDD in its variants, TCD, siMLPe, Zero-Vel, Const-Vel), under the plain and the
+No peeking: every model (IDD in its variants, one IDD per target agent, TCD, siMLPe, Zero-Vel, Const-Vel), under
+the plain and the
 delayed-coupling masks, predicts exactly the same when the unobserved entries of its input are replaced by
 noise; in training, what the model reads of the window besides the noised target (the diffusion condition,
 or siMLPe's whole estimate) does not change either.
@@ -11,7 +12,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from kinpred.models import IDDConfig, SiMLPeConfig, build_model, delayed_masks, observed_mask
+from kinpred.models import IDDConfig, PerAgentModels, SiMLPeConfig, build_model, delayed_masks, observed_mask
 from kinpred.representations import get_representation
 from kinpred.skeleton.hhi import HHI_PARENTS
 
@@ -23,6 +24,7 @@ MODELS = {
     "idd (fast: dct, x0, condition skip)": ("idd", IDDConfig.fast(**SMALL)),
     "idd (joint tokens, eps, frames)": ("idd", IDDConfig(**SMALL, tokens="joint")),
     "tcd": ("idd", IDDConfig(**SMALL, interaction=False)),
+    "idd per target agent (fast)": ("idd per agent", IDDConfig.fast(**SMALL)),
     "simlpe": ("simlpe", SiMLPeConfig(blocks=2)),
     "zero_vel": ("zero_vel", None),
     "const_vel": ("const_vel", None),
@@ -38,11 +40,21 @@ def cases(models) -> list:
     return [(n, m) for n in models for m in MASKS if not (MODELS[n][0] == "simlpe" and m == "delayed")]
 
 
+def training_cases() -> list:
+    """cases() of the learned models; one network per target agent trains under delayed masks only."""
+    return [(n, m) for n, m in cases(n for n in MODELS if build_model_is_learned(n))
+            if not (MODELS[n][0] == "idd per agent" and m == "plain")]
+
+
 def make(name: str):
     kind, config = MODELS[name]
     representation = get_representation("position", parents=HHI_PARENTS)
     torch.manual_seed(0)
-    model = build_model(kind, config, representation.dim, representation.token_slices, OBSERVED, FUTURE, AGENTS)
+
+    def build(kind=kind):
+        return build_model(kind, config, representation.dim, representation.token_slices, OBSERVED, FUTURE, AGENTS)
+
+    model = PerAgentModels(lambda: build("idd"), AGENTS) if kind == "idd per agent" else build()
     with torch.no_grad():  # away from the zero-initialized output layers, so that every input matters
         for parameter in model.parameters():
             parameter.add_(0.1 * torch.randn_like(parameter))
@@ -53,10 +65,11 @@ def build_model_is_learned(name: str) -> bool:
     return MODELS[name][0] not in ("zero_vel", "const_vel")
 
 
-def window_and_peek(model, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def window_and_peek(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(window (B, T, A, D), the same window with every unobserved entry replaced by noise, masks (B, T, A))."""
     generator = torch.Generator().manual_seed(1)
-    window = torch.randn(BATCH, OBSERVED + FUTURE, AGENTS, model.dim, generator=generator)
+    dim = get_representation("position", parents=HHI_PARENTS).dim
+    window = torch.randn(BATCH, OBSERVED + FUTURE, AGENTS, dim, generator=generator)
     masks = mask[torch.arange(BATCH) % mask.shape[0]]
     noise = 100 * torch.randn(window.shape, generator=generator)
     peeked = torch.where(masks[..., None], window, noise)
@@ -67,7 +80,7 @@ def window_and_peek(model, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
 @pytest.mark.parametrize("name, mask_name", cases(MODELS))
 def test_prediction_ignores_the_unobserved_entries(name, mask_name):
     model = make(name).eval()
-    window, peeked, masks = window_and_peek(model, MASKS[mask_name])
+    window, peeked, masks = window_and_peek(MASKS[mask_name])
     outputs = []
     for given in (window, peeked):
         torch.manual_seed(2)
@@ -82,27 +95,28 @@ def test_prediction_ignores_the_unobserved_entries(name, mask_name):
     assert not torch.equal(moved[future], outputs[0][future])
 
 
-@pytest.mark.parametrize("name, mask_name", cases(n for n in MODELS if build_model_is_learned(n)))
+@pytest.mark.parametrize("name, mask_name", training_cases())
 def test_training_reads_the_future_only_as_its_target(name, mask_name):
     model = make(name).train()
-    window, peeked, masks = window_and_peek(model, MASKS[mask_name])
+    window, peeked, masks = window_and_peek(MASKS[mask_name])
     seen = []
-    if MODELS[name][0] == "idd":
+    diffusion = MODELS[name][0] != "simlpe"
+    for part in getattr(model, "agent_models", (model,)) if diffusion else ():
         # The diffusion condition: the model's only input besides the noised target x_t.
-        encode = model.denoiser.encode_condition
-
-        def recording(condition, side_mask):
+        def recording(condition, side_mask, encode=part.denoiser.encode_condition):
             seen.append((condition.detach().clone(), side_mask.detach().clone()))
             return encode(condition, side_mask)
 
-        model.denoiser.encode_condition = recording
+        part.denoiser.encode_condition = recording
     outputs = []
     for given in (window, peeked):
         torch.manual_seed(2)
         outputs.append(model.training_step(given, masks))
-    if MODELS[name][0] == "idd":
-        assert len(seen) == 2
-        assert torch.equal(seen[0][0], seen[1][0]) and torch.equal(seen[0][1], seen[1][1])
+    if diffusion:
+        half = len(seen) // 2
+        assert half >= 1
+        for first, second in zip(seen[:half], seen[half:]):
+            assert torch.equal(first[0], second[0]) and torch.equal(first[1], second[1])
     else:  # siMLPe has no noised target: its whole estimate is a function of the observed entries
         assert torch.equal(outputs[0].estimate, outputs[1].estimate)
     # The losses do see the future (it is their target): the check above is not vacuous.

@@ -258,11 +258,13 @@ def test_baseline_runs_hold_and_extrapolate_world_positions():
         assert torch.allclose(future.positions.double(), last + steps * velocity, atol=1e-4)
 
 
-@pytest.fixture(scope="module")
-def one_epoch_run(tmp_path_factory):
-    """A tiny IDD trained for one epoch under delayed coupling (delay_s 0.125 s = 3 frames)."""
+@pytest.fixture(scope="module", params=["one", "per_agent"])
+def one_epoch_run(tmp_path_factory, request):
+    """A tiny IDD trained for one epoch under delayed coupling (delay_s 0.125 s = 3 frames): one network, or one
+    per target agent."""
     config = tiny_config(epochs=1)
-    config = dataclasses.replace(config, data=dataclasses.replace(config.data, delayed=True))
+    config = dataclasses.replace(config, data=dataclasses.replace(config.data, delayed=True,
+                                                                  delayed_networks=request.param))
     run_dir = tmp_path_factory.mktemp("one_epoch") / "run"
     return load_run(train_on_windows(config, smooth_windows(), None, run_dir, device="cpu", progress=False))
 

@@ -15,6 +15,7 @@ from kinpred.models.baselines import ConstantVelocity, ZeroVelocity
 from kinpred.models.diffusion import NoiseSchedule, aggregate_samples, ddim_sample, ddpm_sample
 from kinpred.models.idd import IDD, IDDConfig
 from kinpred.models.masks import delayed_masks, observed_mask
+from kinpred.models.per_agent import PerAgentModels
 from kinpred.models.simlpe import SiMLPe, SiMLPeConfig
 
 
@@ -49,5 +50,5 @@ def build_model(name: str, config, dim: int, token_slices: Sequence[slice], obse
 
 
 __all__ = ["MODEL_CONFIGS", "BaselineConfig", "ConstantVelocity", "IDD", "IDDConfig", "NoiseSchedule",
-           "Predictor", "SiMLPe", "SiMLPeConfig", "StepOutput", "ZeroVelocity", "aggregate_samples",
-           "build_model", "ddim_sample", "ddpm_sample", "delayed_masks", "observed_mask"]
+           "PerAgentModels", "Predictor", "SiMLPe", "SiMLPeConfig", "StepOutput", "ZeroVelocity",
+           "aggregate_samples", "build_model", "ddim_sample", "ddpm_sample", "delayed_masks", "observed_mask"]

@@ -16,9 +16,10 @@ from kinpred.skeleton.hhi import HHI_PARENTS
 from kinpred.skeleton.rotations import rotvec_to_rotmat
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.config import RunConfig
-from kinpred.training.run import Run, make_codec, window_masks
+from kinpred.training.run import Run, make_codec, run_model, window_masks
 from kinpred.training.ddp import DistContext
-from kinpred.training.trainer import _TrainingStep, batch_masks, optimizer_update, window_losses
+from kinpred.training.trainer import (_TrainingStep, optimizer_update, trains_every_mask, training_pairs,
+                                      window_losses)
 
 # (sampler, steps) timed by default: the paper's DDPM-50 and the fast DDIM settings.
 DEFAULT_SAMPLERS = (("ddpm", 50), ("ddim", 10), ("ddim", 5))
@@ -40,13 +41,11 @@ def random_states(batch: int, frames: int, generator: torch.Generator, parents=H
 def untrained_run(config: RunConfig, device: torch.device, parents=HHI_PARENTS) -> Run:
     """The run ``config`` describes, freshly initialized (identity normalization), for timing only."""
     from kinpred.data.protocol import Protocol
-    from kinpred.models import build_model
 
     data = config.data
     protocol = Protocol(data.source_fps, data.fps, data.observed, data.future, data.stride)
     codec = make_codec(config.representation, parents, data.observed)
-    model = build_model(config.model_name, config.model, codec.representation.dim,
-                        codec.representation.token_slices, data.observed, data.future).to(device)
+    model = run_model(config, codec.representation, data.observed, data.future, 2).to(device)
     return Run(config.name, model, codec, None, protocol, config, data.delay_frames, config.sample.sampler,
                config.sample.steps, device)
 
@@ -66,13 +65,13 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
         normalizer = Normalizer.fit(run.codec.encode(*states)[0], min_std=run.codec.representation.feature_floor)
     masks = window_masks(frames, config.data.observed,
                          config.data.delay_frames if config.data.delayed else None).to(device)
-    mask = batch_masks(masks, batch_size)
+    pairs, mask = training_pairs(states, masks, trains_every_mask(config))
     step_module = _TrainingStep(run.model).train()
     optimizer = torch.optim.AdamW(run.model.parameters(), lr=config.train.lr,
                                   weight_decay=config.train.weight_decay)
 
     def update() -> None:
-        losses = window_losses(step_module, run.codec, normalizer, config.losses, states, mask,
+        losses = window_losses(step_module, run.codec, normalizer, config.losses, pairs, mask,
                                config.data.observed)
         optimizer_update(losses["loss"], run.model, optimizer, config.train.grad_clip, DistContext())
 

@@ -36,6 +36,8 @@ class DataConfig:
     source_fps: the default recording rate; each take is resampled from its own rate to ``fps``.
     delay_s: how much longer the partner is observed under delayed coupling (the paper's 0.5 s), turned into
         frames at ``fps`` (12 at 24 fps).
+    delayed_networks: under delayed coupling, "one" network predicts every target agent (its mask tells which)
+        or "per_agent": each target agent has a network of its own (kinpred.models.per_agent).
     max_train_windows: use only this many training windows (evenly spaced over the split), None = all.
     max_val_windows: validation windows scored after each validation epoch (evenly spaced), None = all.
     """
@@ -47,6 +49,7 @@ class DataConfig:
     stride: int = 3
     delayed: bool = False
     delay_s: float = 0.5
+    delayed_networks: Literal["one", "per_agent"] = "one"
     train_split: Literal["train", "val", "test", "generalization_train", "generalization_test",
                          "pretrain"] = "train"
     val_split: Literal["train", "val", "test", "generalization_train", "generalization_test",
@@ -199,6 +202,10 @@ def config_from_dict(document: dict, path: Path | str = "<config>") -> RunConfig
         check_angle_options(representation.name, representation.rotations, representation.joint_positions)
     except KinpredError as error:
         raise KinpredError(f"representation.{error.message}", path=path) from None
+    data = sections["data"]
+    if data.delayed_networks == "per_agent" and not (data.delayed and data.delay_frames > 0):
+        raise KinpredError("data.delayed_networks = 'per_agent' needs delayed coupling: data.delayed = true "
+                           "and data.delay_s of at least one frame", path=path)
     model_table = dict(document.get("model", {}))
     model_name = model_table.pop("name", "idd")
     if model_name not in MODEL_CONFIGS:

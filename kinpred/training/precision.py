@@ -49,8 +49,9 @@ def apply_speedups(model: nn.Module, device: torch.device, bf16: bool, compile: 
     """bf16 autocast and/or torch.compile of the model's denoiser, in place (nothing when both are off)."""
     if not (bf16 or compile):
         return
-    denoiser = denoiser_of(model)
-    if bf16:
-        autocast_bf16(denoiser, device)
-    if compile:
-        denoiser.compile()
+    for part in getattr(model, "agent_models", (model,)):   # kinpred.models.per_agent: each agent's network
+        denoiser = denoiser_of(part)
+        if bf16:
+            autocast_bf16(denoiser, device)
+        if compile:
+            denoiser.compile()

@@ -34,6 +34,18 @@ def window_masks(frames: int, observed: int, delay: int | None, agents: int = 2)
     return delayed_masks(frames, observed, delay, agents)
 
 
+def run_model(config: RunConfig, representation, observed: int, future: int, agents: int):
+    """The untrained predictor of ``config`` for windows of observed + future frames of ``agents`` agents: one
+    model, or one per target agent (``data.delayed_networks = "per_agent"``)."""
+    from kinpred.models import PerAgentModels, build_model
+
+    def build():
+        return build_model(config.model_name, config.model, representation.dim, representation.token_slices,
+                           observed, future, agents)
+
+    return PerAgentModels(build, agents) if config.data.delayed_networks == "per_agent" else build()
+
+
 def predict_features(model, window: torch.Tensor, masks: torch.Tensor, samples: int, steps: int | None,
                      sampler: str) -> torch.Tensor:
     """(B, N, T, A, D) predicted normalized features from window (B, T, A, D) and masks (M, T, A).
@@ -177,7 +189,6 @@ def make_codec(representation: RepresentationConfig, parents, observed: int, age
 def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
     """The run trained into ``run_dir`` (its ``checkpoint.pt``), on ``device``, in eval mode."""
     from kinpred.data.protocol import Protocol
-    from kinpred.models import build_model
     from kinpred.representations import Normalizer
 
     run_dir = Path(run_dir)
@@ -188,8 +199,7 @@ def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> Run:
     roles = tuple(state.get("roles", HHI_ASSIST.roles))  # checkpoints before kinpred took any data: HHI-Assist
     codec = make_codec(config.representation, state["parents"], protocol.observed, len(roles))
     representation = codec.representation
-    model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
-                        protocol.observed, protocol.future, agents=len(roles))
+    model = run_model(config, representation, protocol.observed, protocol.future, len(roles))
     model.load_state_dict(state["model"])
     model.to(device).eval()
     normalizer = Normalizer.from_state_dict(state["normalizer"])  # on the CPU: it moves to the features' device

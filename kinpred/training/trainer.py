@@ -39,7 +39,7 @@ from kinpred.training.ddp import (all_gather_objects, all_reduce_max_, all_reduc
                                   init_distributed)
 from kinpred.training.ema import ParameterAverage
 from kinpred.training.precision import apply_speedups
-from kinpred.training.run import aggregate_samples, make_codec, predict_features, window_masks
+from kinpred.training.run import aggregate_samples, make_codec, predict_features, run_model, window_masks
 
 LOG_NAME = "log.csv"
 CONFIG_NAME = "config.toml"
@@ -86,6 +86,24 @@ def batch_masks(masks: torch.Tensor, batch: int) -> torch.Tensor:
     """(B, T, A) masks for a batch: window i gets mask i mod M of masks (M, T, A) (delayed coupling
     trains every target agent's mask equally often)."""
     return masks[torch.arange(batch, device=masks.device) % masks.shape[0]]
+
+
+def training_pairs(states: tuple[AgentState, ...], masks: torch.Tensor,
+                   every_mask: bool) -> tuple[tuple[AgentState, ...], torch.Tensor]:
+    """The (window, mask) pairs one update trains on: the B windows of ``states`` (one per agent) with
+    :func:`batch_masks`, or, with ``every_mask`` (one network per target agent), every window under each of the M
+    masks (M, T, A): M·B pairs, mask by mask, so that each agent's network trains on every window."""
+    batch = states[0].positions.shape[0]
+    if not every_mask:
+        return states, batch_masks(masks, batch)
+    repeated = tuple(s.map_tensors(lambda x: x.repeat(len(masks), *[1] * (x.ndim - 1))) for s in states)
+    return repeated, masks.repeat_interleave(batch, dim=0)
+
+
+def trains_every_mask(config: RunConfig) -> bool:
+    """Whether each window trains under every mask: with one network per target agent (so that each trains on
+    every window, as a network that predicts every agent at once does)."""
+    return config.data.delayed_networks == "per_agent"
 
 
 def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tuple[AgentState, ...],
@@ -192,8 +210,8 @@ def validate(model, codec, normalizer, config: RunConfig, windows, indices: torc
         for start in range(0, len(indices), config.train.batch_size):
             states = tuple(s.to(device) for s in windows.get(indices[start:start + config.train.batch_size]))
             batch = states[0].positions.shape[0]
-            mask = batch_masks(masks.to(device), batch)
-            losses = window_losses(step_module, codec, normalizer, config.losses, states, mask,
+            pairs, mask = training_pairs(states, masks.to(device), trains_every_mask(config))
+            losses = window_losses(step_module, codec, normalizer, config.losses, pairs, mask,
                                    config.data.observed)
             totals["val_loss"] = totals.get("val_loss", 0.0) + float(losses["loss"]) * batch
             if metric is not None:
@@ -316,8 +334,6 @@ def _start_or_resume(config: RunConfig, out_dir: Path, epochs: int | None,
 
 def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Path, device, state: dict | None,
                       progress: bool) -> Path:
-    from kinpred.models import build_model
-
     device = resolve_device(device)
     context = init_distributed(device)
     checkpoint_path = out_dir / CHECKPOINT_NAME
@@ -341,8 +357,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
     codec = make_codec(config.representation, parents, data.observed, len(roles))
     representation = codec.representation
     seed_everything(config.seed)
-    model = build_model(config.model_name, config.model, representation.dim, representation.token_slices,
-                        data.observed, data.future, agents=len(roles)).to(device)
+    model = run_model(config, representation, data.observed, data.future, len(roles)).to(device)
     if not model.is_learned:
         raise KinpredError(f"model {config.model_name!r} has no parameters to train; "
                            f"evaluate it with --baseline {config.model_name}")
@@ -421,8 +436,8 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
                 if mirror_partner is not None:
                     chosen = torch.rand(batch, device=device) < config.train.mirror
                     states = mirror_some(states, mirror_partner, chosen)
-                losses = window_losses(step_module, codec, normalizer, config.losses, states,
-                                       batch_masks(masks, batch), data.observed)
+                losses = window_losses(step_module, codec, normalizer, config.losses,
+                                       *training_pairs(states, masks, trains_every_mask(config)), data.observed)
                 health = optimizer_update(losses["loss"], model, optimizer, config.train.grad_clip, context)
                 if not bool(torch.isfinite(health).all()):
                     kept = (f"the last good checkpoint (after epoch {epoch}) is kept" if epoch
@@ -440,7 +455,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
                 bar.set_postfix(loss=f"{float(health[0]):.4f}", windows_per_s=f"{rate:.1f}")
                 bar.update(batch * context.world_size)
         for name in model.running_maxima:
-            all_reduce_max_(getattr(model, name), context)
+            all_reduce_max_(model.get_buffer(name), context)
         lr = optimizer.param_groups[0]["lr"]
         scheduler.step()
         rng = all_gather_objects(rng_states(), context)  # every rank's own random streams
