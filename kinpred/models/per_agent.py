@@ -83,7 +83,7 @@ class PerAgentModels(Predictor):
             part = model.predict(window[chosen], observed_mask[chosen], samples, steps, sampler, **options)
             if out is None:
                 out = part.new_empty((len(window), *part.shape[1:]))
-            alike = (targets[chosen] < 0).view(-1, *[1] * (part.ndim - 1))
-            out[chosen] = torch.where(alike, out[chosen], part)       # windows with a target: all of it
-            out[chosen, :, :, agent] = part[:, :, :, agent]            # and this agent of those without
+            whole = targets[chosen] == agent
+            out[chosen[whole]] = part[whole]                                  # windows that predict this agent
+            out[chosen[~whole], :, :, agent] = part[~whole, :, :, agent]      # this agent of windows without a target
         return out
