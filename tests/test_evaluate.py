@@ -156,7 +156,11 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         # An entry's own epochs: not on a baseline, at least 1, and one value per shared run.
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nepochs = 2\n': "entries[0].epochs must be at least 1",
         run.format("a", 0): "entries[0].epochs must be at least 1",
-        run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of other epochs",
+        run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of another config",
+        run.format("a", 2) + run.format("b", 3) + 'run = "../b"\n': "entries[1].run must be a name",
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nrun = "z"\n': "only for a run config",
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", 1]\n': "entries[0].compare must be",
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", "b"]\n': "compares with unknown entry 'b'",
     }
     for number, (text, message) in enumerate(cases.items()):
         plan = _write_plan(tmp_path / f"plan{number}.toml", text)
@@ -164,6 +168,9 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
             load_plan(plan)
         assert message in str(error.value) and str(plan) in str(error.value)
     assert len(load_plan(_write_plan(tmp_path / "same.toml", run.format("a", 2) + run.format("b", 2))).entries) == 2
+    # One config at two budgets: the second entry's run has its own name, so its own directory.
+    two = load_plan(_write_plan(tmp_path / "two.toml", run.format("a", 2) + run.format("b", 3) + 'run = "run-3"\n'))
+    assert [(entry.run_key, entry.epochs) for entry in two.entries] == [("run", 2), ("run-3", 3)]
 
 
 def test_experiment_of_baselines_writes_results_report_and_plots(dataset, tmp_path):

@@ -23,9 +23,13 @@ couplings = [0, 1.5]
 name = "Zero-Vel"
 baseline = "zero_vel"
 [[entries]]
+name = "Zero-Vel, validation"
+baseline = "zero_vel"
+split = "val"
+[[entries]]
 name = "Const-Vel"
 baseline = "const_vel"
-compare = "Zero-Vel"
+compare = ["Zero-Vel", "Zero-Vel, validation"]
 """
 
 
@@ -39,13 +43,17 @@ def test_sweep_generates_each_coupling_and_reports_ratios_beside_the_probe(tmp_p
     for point in summary["points"]:
         assert read_settings(out / "data" / f"c{point['coupling']:g}")["coupling"] == point["coupling"]
         rows = {row["name"]: row for row in json.loads((out / f"c{point['coupling']:g}" / "results.json").read_text())}
+        assert list(point["ratios"]) == ["Const-Vel / Zero-Vel", "Const-Vel / Zero-Vel, validation"]
         for agent in ("CG", "CR"):
-            expected = rows["Const-Vel"]["mpjpe_mm"][agent]["avg"] / rows["Zero-Vel"]["mpjpe_mm"][agent]["avg"]
-            assert point["ratios"]["Const-Vel / Zero-Vel"][agent] == pytest.approx(expected)
+            for reference in ("Zero-Vel", "Zero-Vel, validation"):
+                expected = rows["Const-Vel"]["mpjpe_mm"][agent]["avg"] / rows[reference]["mpjpe_mm"][agent]["avg"]
+                assert point["ratios"][f"Const-Vel / {reference}"][agent] == pytest.approx(expected)
+            assert rows["Zero-Vel"]["mpjpe_mm"][agent]["avg"] != rows["Zero-Vel, validation"]["mpjpe_mm"][agent]["avg"]
             errors = point["probe_mm"][agent]
             assert point["probe"][agent]["partner"] == pytest.approx(1 - errors["own+partner"] / errors["own"])
     report = (out / "report.md").read_text()
-    assert "Const-Vel / Zero-Vel CG" in report and "synthetic" in report
+    assert "Const-Vel / Zero-Vel CG" in report and "Const-Vel / Zero-Vel, validation CR" in report
+    assert "synthetic" in report
     assert (out / "interaction_vs_coupling.png").stat().st_size > 1000
     # A second run reuses the generated data.
     stamp = (out / "data" / "c0" / "manifest.csv").stat().st_mtime_ns
@@ -99,4 +107,8 @@ def test_the_interaction_plan_loads():
 
     plan = load_plan(Path(__file__).parent.parent / "configs" / "experiments" / "interaction.toml")
     assert plan.sweep["couplings"] == [0.0, 1.0, 2.0]
-    assert {entry.name: entry.compare for entry in plan.entries} == {"TCD": None, "IDD": "TCD", "IDD delayed": "IDD"}
+    assert {entry.name: entry.compare for entry in plan.entries} == {
+        "TCD": (), "IDD": ("TCD",), "IDD, 5 epochs": ("TCD",), "IDD, 4 epochs": (),
+        "IDD delayed": ("IDD", "IDD, 4 epochs")}
+    assert {entry.run_key: entry.epochs for entry in plan.entries} == {
+        "tcd": None, "idd_position": None, "idd_position_5_epochs": 5, "idd_position_4_epochs": 4, "idd_delayed": None}

@@ -30,11 +30,13 @@ A plan is a TOML file::
     sampler = "ddim"          # ddim | ddpm (omit: the run's default)
     steps = 10                # sampler steps (omit: the run's default)
     paper = "Zero-Vel"        # the paper's row to print beside this one (kinpred.evaluation.paper)
-    compare = "IDD positions" # optional: the entry this one is compared with (delayed, generalization)
+    compare = "IDD positions" # optional: the entry (or list of entries) this one is compared with
     epochs = 6                # optional: this entry's run trains for so many epochs (beats the plan's epochs)
+    run = "idd_6_epochs"      # optional: the run's directory name (default: the config's stem)
 
-Entries that name the same config share one run, trained once into ``<out>/runs/<config stem>``; they must
-agree on ``epochs``.
+Entries of one run (one ``run`` name, by default the config's stem) share it, trained once into
+``<out>/runs/<run>``; they must name the same config and agree on ``epochs``. So a config trained at two budgets
+needs a ``run`` name for one of them.
 """
 
 from __future__ import annotations
@@ -69,12 +71,15 @@ class PlanEntry:
     sampler: str | None = None
     steps: int | None = None
     paper: str | None = None
-    compare: str | None = None
+    compare: tuple[str, ...] = ()
     epochs: int | None = None
+    run: str | None = None
 
     @property
     def run_key(self) -> str:
-        """The run directory name: the config's stem, or the baseline's name."""
+        """The run directory name: ``run``, else the config's stem, or the baseline's name."""
+        if self.run is not None:
+            return self.run
         return self.config.stem if self.config is not None else str(self.baseline)
 
 
@@ -98,7 +103,8 @@ class Plan:
 
 
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
-                "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": str, "epochs": int}
+                "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": (str, list), "epochs": int,
+                "run": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
                "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int,
                "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
@@ -146,6 +152,13 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
     if "epochs" in values and ("baseline" in values or range_violation("train", "epochs", values["epochs"])):
         raise KinpredError(f"{where}.epochs must be at least 1, and only for a run config", path=path)
+    if "run" in values and ("baseline" in values or not values["run"].replace("_", "").replace("-", "").isalnum()):
+        raise KinpredError(f"{where}.run must be a name of letters, digits, '_' and '-', and only for a run config, "
+                           f"got {values['run']!r}", path=path)
+    compare = values.get("compare", [])
+    values["compare"] = tuple([compare] if isinstance(compare, str) else compare)
+    if not all(isinstance(name, str) for name in values["compare"]):
+        raise KinpredError(f"{where}.compare must be an entry name or a list of them", path=path)
     return PlanEntry(**values)
 
 
@@ -172,13 +185,15 @@ def load_plan(path: str | Path) -> Plan:
     names = [entry.name for entry in entries]
     if len(set(names)) != len(names):
         raise KinpredError("entry names must be unique", path=path)
-    epochs_by_run = {}
+    training_by_run = {}
     for entry in entries:
-        if entry.compare is not None and entry.compare not in names:
-            raise KinpredError(f"entry {entry.name!r} compares with unknown entry {entry.compare!r}", path=path)
-        if epochs_by_run.setdefault(entry.run_key, entry.epochs) != entry.epochs:
-            raise KinpredError(f"entry {entry.name!r} shares the run {entry.run_key!r} with an entry of other "
-                               "epochs (one run per config)", path=path)
+        for other in entry.compare:
+            if other not in names:
+                raise KinpredError(f"entry {entry.name!r} compares with unknown entry {other!r}", path=path)
+        training = (entry.config, entry.epochs)
+        if training_by_run.setdefault(entry.run_key, training) != training:
+            raise KinpredError(f"entry {entry.name!r} shares the run {entry.run_key!r} with an entry of another "
+                               "config or other epochs (give one of them its own run = \"...\")", path=path)
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
     _check_overrides(document, path)
@@ -339,7 +354,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
                        delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
                        indices=indices, seed=plan.seed, sampler=entry.sampler)
         budget = None if entry.baseline is not None else training_budget(out_dir / "runs" / entry.run_key)
-        rows.append({"name": entry.name, "paper": entry.paper, "compare": entry.compare,
+        rows.append({"name": entry.name, "paper": entry.paper, "compare": list(entry.compare),
                      "baseline": entry.baseline is not None, "training": budget,
                      "config": None if entry.config is None else str(entry.config), **row})
         write_results(out_dir / RESULTS_NAME, rows)

@@ -10,9 +10,9 @@ A plan (:mod:`kinpred.evaluation.experiment`) with a ``[sweep]`` table::
 For each coupling C the dataset is generated into ``<out>/data/c<C>`` (reused when its settings match),
 the plan's entries are trained and evaluated into ``<out>/c<C>/results.json``, and the generator's linear
 probe (:mod:`kinpred.data.synth.probe`) measures how much the partner's past tells. Every entry with a
-``compare`` gives a ratio per agent, entry / compared entry, of average MPJPE (IDD / TCD: what predicting
-both people together gains; delayed IDD / IDD: what seeing the partner longer gains). ``report.md`` puts
-the ratios beside the probe gains in a table and a plot against C.
+``compare`` gives a ratio per agent and compared entry, entry / compared entry, of average MPJPE (IDD / TCD:
+what predicting both people together gains; delayed IDD / IDD: what seeing the partner longer gains).
+``report.md`` puts the ratios beside the probe gains in a table and a plot against C.
 """
 
 from __future__ import annotations
@@ -51,13 +51,12 @@ def checked_sweep(table: dict, path: Path) -> dict:
 
 
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
-    """{"<entry> / <compare>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each row
-    with a compare."""
+    """{"<entry> / <compared entry>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each
+    row and each entry it is compared with."""
     by_name = {row["name"]: row for row in rows}
     out = {}
     for row in rows:
-        reference = by_name.get(row.get("compare"))
-        if reference is not None:
+        for reference in (by_name[name] for name in row["compare"] if name in by_name):
             out[f"{row['name']} / {reference['name']}"] = {
                 agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in row_roles(row)}
     return out
@@ -119,7 +118,7 @@ def plot_sweep(points: Sequence[dict], path: str | Path) -> Path:
     for k, name in enumerate(points[0]["ratios"]):
         for n, agent in enumerate(agents):
             left.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=agent_color(n),
-                      linestyle=("-", "--", ":")[k % 3], label=f"{name}, {agent}")
+                      linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name}, {agent}")
         for kind, style in (("partner", "-"), ("delayed", "--")):
             for n, agent in enumerate(agents):
                 if k == 0:
