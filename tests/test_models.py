@@ -1,6 +1,8 @@
 """Models on normalized pair features: masks, baselines (hand-computed), IDD / TCD shapes and coupling,
 tiny overfit runs of IDD and siMLPe, and every learned model on every representation."""
 
+import copy
+
 import pytest
 import torch
 
@@ -340,6 +342,34 @@ def test_mean_path_follows_a_delayed_mask():
     assert (predict(window)[:, 0, O:, 0] - predict(changed)[:, 0, O:, 0]).abs().max() > 1e-4
 
 
+def test_counted_agents_are_the_delayed_target_or_every_agent():
+    from kinpred.models.masks import counted_agents
+
+    masks = torch.cat([delayed_masks(T, O, 3), observed_mask(T, O, A)[None]])
+    assert counted_agents(masks).tolist() == [[True, False], [False, True], [True, True]]
+
+
+@pytest.mark.parametrize("extra", [dict(mean_path_blocks=2), dict(SKIP), dict(mean_path_blocks=0, time_basis="frames")])
+def test_idd_losses_ignore_the_partners_frames_after_its_delay(extra):
+    """Under delayed coupling the prediction takes agent a from mask a's window only, so the partner's frames
+    after its delay are in no loss (the mean path, the diffusion); under the plain mask they are."""
+    torch.manual_seed(0)
+    model = build_model("idd", IDDConfig.fast(**{**TINY, **extra}), D, SLICES, O, F)
+    window = smooth_windows(4)
+    changed = window.clone()
+    changed[:, O + 3:, 1] += 1.0                        # agent 1 after O + 3 frames
+    delayed = delayed_masks(T, O, 3)[:1].expand(4, T, A)  # agent 0 predicted, agent 1 observed 3 frames longer
+
+    def losses(w, mask):
+        torch.manual_seed(1)                            # the same diffusion step and noise, and running RMS
+        step = copy.deepcopy(model).training_step(w, mask)
+        return {name: float(value.detach()) for name, value in step.losses.items()}
+
+    assert losses(window, delayed) == losses(changed, delayed)
+    plain_losses, changed_losses = losses(window, plain(4)), losses(changed, plain(4))
+    assert all(plain_losses[name] != changed_losses[name] for name in plain_losses)
+
+
 @pytest.mark.parametrize("name,config,left", [
     ("idd", IDDConfig.fast(mean_path_blocks=2, **TINY), "zero_vel"),
     ("idd", IDDConfig.fast(mean_path_blocks=2, mean_prior="const_vel", **TINY), "const_vel"),
@@ -424,9 +454,10 @@ def test_eps_prediction_estimate_is_not_amplified_at_high_t(monkeypatch):
 
 
 def test_a_partner_seen_longer_adds_nothing_to_the_residual_the_diffusion_models():
-    """Under delayed coupling the partner's extra observed frames are copied, not predicted: the residual's
-    running RMS must count only unobserved entries. The mean path is trained on unobserved entries only, so
-    its output on the partner's extra frames is arbitrary (here: random weights) and must not leak in."""
+    """Under delayed coupling the partner's extra observed frames are copied, not predicted, and its frames
+    after them are in no loss (the prediction takes each agent from its own target windows): the residual's
+    running RMS must count only the target's unobserved entries. The mean path's output on the partner is
+    arbitrary there (here: random weights) and must not leak in."""
     torch.manual_seed(0)
     window = torch.randn(4, T, A, D)
     mask = delayed_masks(T, O, 3)[:1].expand(4, T, A)   # agent 0 predicted, agent 1 seen 3 frames longer
@@ -438,11 +469,12 @@ def test_a_partner_seen_longer_adds_nothing_to_the_residual_the_diffusion_models
         base = model._prepare(window, mask)[2]
     error = (window - base)[:, O:] ** 2                                  # (4, F, A, D)
     unobserved = (~mask[:, O:])[..., None].to(error.dtype)
+    unobserved[:, :, 1] = 0.0                                            # the partner: no loss counts it
     count = unobserved.sum(0)
     expected = torch.where(count > 0, (0.99 + 0.01 * (error * unobserved).sum(0) / count.clamp_min(1)).sqrt(), 1.0)
     model.training_step(window, mask)
     torch.testing.assert_close(model.residual_rms, expected)
-    assert torch.all(model.residual_rms[:3, 1] == 1.0)   # the partner's extra frames: never unobserved, kept
+    assert torch.all(model.residual_rms[:, 1] == 1.0) and torch.all(model.residual_rms[:, 0] != 1.0)
 
 
 def test_the_mean_paths_prior_runs_from_the_frames_every_agent_is_observed():

@@ -11,7 +11,7 @@ import torch
 from kinpred.errors import KinpredError
 from kinpred.models import PerAgentModels, delayed_masks, observed_mask
 from kinpred.models.base import Predictor, StepOutput, copy_observed, network_ablated
-from kinpred.models.per_agent import target_agents
+from kinpred.models.masks import target_agents
 from kinpred.training.config import config_from_dict
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.trainer import batch_masks, training_pairs

@@ -368,6 +368,51 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
     assert float(velocity) > 1e-4
 
 
+def test_joint_space_losses_count_only_the_delayed_target():
+    """Under delayed masks each window's joint-space terms are its target agent's: an error on the partner's
+    frames after its delay costs nothing, and an error on the target costs what it costs on those windows."""
+    from kinpred.losses import LossWeights, fk_position_loss, velocity_loss
+    from kinpred.models import delayed_masks
+    from kinpred.representations import Normalizer
+    from kinpred.training.run import make_codec
+    from kinpred.training.trainer import batch_masks, window_losses
+
+    class Off(torch.nn.Module):
+        """Its estimate: the window plus 0.3 on ``agent``'s unobserved entries."""
+
+        def __init__(self, agent: int):
+            super().__init__()
+            self.agent = agent
+
+        def forward(self, window, mask):
+            error = torch.zeros_like(window)
+            error[:, :, self.agent] = torch.where(mask[:, :, self.agent, None], 0.0, 0.3)
+            return {}, window + error
+
+    cg, cr = smooth_windows().get(torch.arange(6))
+    codec = make_codec(RepresentationConfig("rot6d", "svd"), HHI_PARENTS, PROTOCOL.observed)
+    normalizer = Normalizer.fit(codec.encode(cg, cr)[0])
+    weights = LossWeights(diffusion=0.0, fk_position=1.0, velocity=1.0)
+    masks = batch_masks(delayed_masks(PROTOCOL.window, PROTOCOL.observed, 4), 6)   # targets CG, CR, CG, CR, ...
+    rows = [torch.tensor([0, 2, 4]), torch.tensor([1, 3, 5])]   # each agent's target windows
+    for agent in (0, 1):
+        # agent's error, on the windows whose target is its partner: outside every loss
+        partner_only = masks.clone()
+        partner_only[rows[agent]] = masks[rows[1 - agent]]
+        free = window_losses(Off(agent), codec, normalizer, weights, (cg, cr), partner_only, PROTOCOL.observed)
+        assert float(free["fk_position"]) < 1e-6 and float(free["feature_velocity"]) < 1e-6
+    terms = window_losses(Off(0), codec, normalizer, weights, (cg, cr), masks, PROTOCOL.observed)
+    features, transform = codec.encode(cg, cr)
+    target = normalizer.normalize(features)
+    estimate = Off(0)(target, masks)[1]
+    decoded = codec.decode(normalizer.denormalize(estimate), cg.offsets, cr.offsets, transform)[0]
+    pick = lambda state: state.map_tensors(lambda x: x[rows[0]]).frames(slice(PROTOCOL.observed, None))  # noqa: E731
+    # the CR windows add 0: the mean over agents of each one's term on its target windows
+    assert torch.isclose(terms["fk_position"], fk_position_loss(pick(decoded), pick(cg)) / 2, rtol=1e-5)
+    velocity = velocity_loss(estimate[rows[0], :, 0], target[rows[0], :, 0])
+    assert torch.isclose(terms["feature_velocity"], velocity / 2, rtol=1e-5) and float(velocity) > 1e-4
+
+
 def test_delayed_coupling_lets_the_partners_next_frames_in_and_nothing_else(one_epoch_run):
     run = one_epoch_run
     assert run.delay_frames == 3

@@ -43,6 +43,7 @@ from kinpred.models.base import Predictor, StepOutput, check_window, copy_observ
 from kinpred.models.baselines import constant_velocity
 from kinpred.models.dct import dct_matrix
 from kinpred.models.diffusion import SAMPLERS, NoiseSchedule
+from kinpred.models.masks import counted_agents
 from kinpred.models.mean_path import MeanPath
 
 
@@ -410,17 +411,23 @@ class IDD(Predictor):
 
     def _mean_path_losses(self, base: torch.Tensor, window: torch.Tensor, observed_mask: torch.Tensor) -> dict:
         """siMLPe's losses on the mean: per-joint (token) L2 on the unobserved entries ("mean_path") and
-        the per-joint L2 of the velocity error from the last observed frame on ("mean_velocity")."""
+        the per-joint L2 of the velocity error from the last observed frame on ("mean_velocity"), each on the
+        agents the window counts (:func:`kinpred.models.masks.counted_agents`)."""
         estimate = copy_observed(base, window, observed_mask)
-        unobserved = (~observed_mask).to(window.dtype)
+        counted = counted_agents(observed_mask)                                       # (B, A)
+        unobserved = ((~observed_mask) & counted[:, None]).to(window.dtype)
         error = per_token_l2(estimate - window, self.tokens).mean(-1)                 # (B, T, A)
-        velocity = torch.diff(estimate[:, self.observed - 1:] - window[:, self.observed - 1:], dim=1)
+        velocity = per_token_l2(torch.diff(estimate[:, self.observed - 1:] - window[:, self.observed - 1:], dim=1),
+                                self.tokens)                                          # (B, T', A, K)
+        if not bool(counted.all()):
+            velocity = velocity[counted[:, None].expand(velocity.shape[:3])]
         return {"mean_path": (error * unobserved).sum() / unobserved.sum().clamp_min(1),
-                "mean_velocity": per_token_l2(velocity, self.tokens).mean()}
+                "mean_velocity": velocity.mean()}
 
     def training_step(self, window: torch.Tensor, observed_mask: torch.Tensor) -> StepOutput:
         """The "diffusion" loss at a random step: MSE of ε̂ (prediction="eps") or of x̂_0 ("x0") on the
-        unobserved entries ("frames") or on all DCT coefficients ("dct", "future"); with condition_skip, also
+        unobserved entries ("frames") or on all DCT coefficients ("dct", "future"), of the agents the window
+        counts (:func:`kinpred.models.masks.counted_agents`; the others' residual is 0); with condition_skip, also
         the "condition_skip" loss, the MSE of the skip alone against x_0 on the same entries; with the mean
         path, its own losses (``_mean_path_losses``), the diffusion's x_0 being the residual to the
         (detached) mean. The estimate for joint-space losses is x̂_0 decoded; under ε-prediction its error
@@ -435,12 +442,15 @@ class IDD(Predictor):
         n = self.config.diffusion_windows or window.shape[0]
         window, observed_mask, condition, side_mask, base = (
             None if x is None else x[:n] for x in (window, observed_mask, condition, side_mask, base))
+        # the agents whose future counts (under delayed coupling the target: counted_agents); the others'
+        # residual is 0, as an observed entry's
+        counted = counted_agents(observed_mask)
         if self.mean_path is None:
-            x0 = window if base is None else self._dct(window - base.detach())
+            x0 = window if base is None else self._dct((window - base.detach()) * counted[:, None, :, None])
         else:
             # observed entries (a partner seen longer under delayed coupling) are copied, not predicted: their
             # residual is 0, so that neither the RMS nor the denoiser spends itself on them
-            unobserved = (~observed_mask)[:, self.observed:, :, None].to(window.dtype)
+            unobserved = ((~observed_mask) & counted[:, None])[:, self.observed:, :, None].to(window.dtype)
             residual = (window - base.detach())[:, self.observed:] * unobserved
             if self.training:
                 with torch.no_grad():   # entries observed in every window of the batch keep their RMS
@@ -457,7 +467,7 @@ class IDD(Predictor):
         encoded = self.denoiser.encode_condition(condition, side_mask)
         eps, x0_hat = self._denoise(x_t, t, encoded, observed_mask)
         if base is None:
-            loss_mask = (~observed_mask)[..., None].expand_as(x0)
+            loss_mask = ((~observed_mask) & counted[:, None])[..., None].expand_as(x0)
         else:
             loss_mask = torch.ones_like(x0, dtype=torch.bool)
         if self.config.prediction == "eps":

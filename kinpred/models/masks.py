@@ -34,3 +34,21 @@ def delayed_masks(frames: int, observed: int, delay: int, agents: int = 2) -> to
         partners = [a for a in range(agents) if a != target]
         masks[target, :observed + delay, partners] = True
     return masks
+
+
+def target_agents(observed_mask: torch.Tensor) -> torch.Tensor:
+    """(B,) long: each window's target agent, the one observed the fewest frames; -1 where every agent is
+    observed alike. observed_mask: (B, T, A) bool."""
+    counts = observed_mask.sum(dim=1)                                  # (B, A)
+    fewest = counts.argmin(dim=1)
+    alike = (counts == counts[:, :1]).all(dim=1)
+    return torch.where(alike, torch.full_like(fewest, -1), fewest)
+
+
+def counted_agents(observed_mask: torch.Tensor) -> torch.Tensor:
+    """(B, A) bool: the agents whose future a window's losses count. Under delayed coupling only its target
+    (:func:`target_agents`): a prediction takes each agent from the window whose target it is, so the partner's
+    remaining frames are never used. Every agent where all are observed alike. observed_mask: (B, T, A) bool."""
+    targets = target_agents(observed_mask)
+    agents = torch.arange(observed_mask.shape[-1], device=observed_mask.device)
+    return (targets[:, None] < 0) | (agents == targets[:, None])

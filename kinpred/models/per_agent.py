@@ -17,15 +17,7 @@ from torch import nn
 
 from kinpred.errors import KinpredError
 from kinpred.models.base import Predictor, StepOutput
-
-
-def target_agents(observed_mask: torch.Tensor) -> torch.Tensor:
-    """(B,) long: each window's target agent, the one observed the fewest frames; -1 where every agent is
-    observed alike. observed_mask: (B, T, A) bool."""
-    counts = observed_mask.sum(dim=1)                                  # (B, A)
-    fewest = counts.argmin(dim=1)
-    alike = (counts == counts[:, :1]).all(dim=1)
-    return torch.where(alike, torch.full_like(fewest, -1), fewest)
+from kinpred.models.masks import target_agents
 
 
 class PerAgentModels(Predictor):

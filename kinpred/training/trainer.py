@@ -28,6 +28,7 @@ from kinpred import __version__
 from kinpred.data.dataset import dataset_state
 from kinpred.devices import peak_memory_mb, resolve_device
 from kinpred.errors import KinpredError
+from kinpred.models.masks import counted_agents
 from kinpred.skeleton.mirror import mirror_permutation, mirror_some
 from kinpred.skeleton.skeleton import AgentState
 from kinpred.training.checkpoint import (CHECKPOINT_FORMAT, CHECKPOINT_NAME, load_run_checkpoint, pause_point,
@@ -113,10 +114,13 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
 
     The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``); the
     joint-space terms of ``weights`` (fk_position, fk_velocity, geodesic, link_length on the decoded future,
-    feature_velocity on the features) are added where their weight is non-zero.
+    feature_velocity on the features) are added where their weight is non-zero, each agent's on the windows that
+    count it (:func:`kinpred.models.masks.counted_agents`: under delayed coupling its target windows).
     """
     from kinpred.losses import fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss, velocity_loss
 
+    counted = counted_agents(mask)
+    every_agent = bool(counted.all())
     features, transform = codec.encode(*states)
     target = normalizer.normalize(features)
     model_losses, estimate = step_module(target, mask)
@@ -131,6 +135,8 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
         decoded = codec.decode(normalizer.denormalize(estimate[:, first:]), *(state.offsets for state in states),
                                transform)
         states = tuple(state.frames(slice(first, None)) for state in states)
+        if not every_agent:
+            decoded, states = _counted_windows(decoded, counted), _counted_windows(states, counted)
         future = slice(observed - first, None)
         pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, states)]
         if weights.fk_position:
@@ -149,10 +155,23 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
         total = total + sum(joint_space[name] * terms[name] for name in joint_space if name in terms)
     if weights.velocity:
         # Features are (B, T, A, D): frame-to-frame differences along T of each agent's D features.
-        terms["feature_velocity"] = velocity_loss(estimate, target, time_dim=-3)
+        if every_agent:
+            terms["feature_velocity"] = velocity_loss(estimate, target, time_dim=-3)
+        else:
+            rows = [(agent, torch.nonzero(counted[:, agent]).flatten()) for agent in range(counted.shape[1])]
+            rows = [(agent, index) for agent, index in rows if len(index)]
+            terms["feature_velocity"] = sum(velocity_loss(estimate[index, :, agent], target[index, :, agent])
+                                            for agent, index in rows) / len(rows)
         total = total + weights.velocity * terms["feature_velocity"]
     terms["loss"] = total
     return terms
+
+
+def _counted_windows(states: tuple[AgentState, ...], counted: torch.Tensor) -> tuple[AgentState, ...]:
+    """Each agent's state (batch first) restricted to the windows that count it, counted (B, A) bool; an agent
+    that no window counts is left out."""
+    rows = [torch.nonzero(counted[:, agent]).flatten() for agent in range(len(states))]
+    return tuple(state.map_tensors(lambda x, index=index: x[index]) for state, index in zip(states, rows) if len(index))
 
 
 def optimizer_update(loss: torch.Tensor, model: nn.Module, optimizer: torch.optim.Optimizer, grad_clip: float,
