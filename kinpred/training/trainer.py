@@ -120,7 +120,10 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     from kinpred.losses import fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss, velocity_loss
 
     counted = counted_agents(mask)
-    every_agent = bool(counted.all())
+    # under delayed coupling, (agent, the indices of the windows whose target it is) for each agent some window counts
+    agent_rows = None if bool(counted.all()) else [
+        (agent, index) for agent, index in ((agent, torch.nonzero(counted[:, agent]).flatten())
+                                            for agent in range(counted.shape[1])) if len(index)]
     features, transform = codec.encode(*states)
     target = normalizer.normalize(features)
     model_losses, estimate = step_module(target, mask)
@@ -135,8 +138,8 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
         decoded = codec.decode(normalizer.denormalize(estimate[:, first:]), *(state.offsets for state in states),
                                transform)
         states = tuple(state.frames(slice(first, None)) for state in states)
-        if not every_agent:
-            decoded, states = _counted_windows(decoded, counted), _counted_windows(states, counted)
+        if agent_rows is not None:
+            decoded, states = _counted_windows(decoded, agent_rows), _counted_windows(states, agent_rows)
         future = slice(observed - first, None)
         pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, states)]
         if weights.fk_position:
@@ -155,23 +158,20 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
         total = total + sum(joint_space[name] * terms[name] for name in joint_space if name in terms)
     if weights.velocity:
         # Features are (B, T, A, D): frame-to-frame differences along T of each agent's D features.
-        if every_agent:
+        if agent_rows is None:
             terms["feature_velocity"] = velocity_loss(estimate, target, time_dim=-3)
         else:
-            rows = [(agent, torch.nonzero(counted[:, agent]).flatten()) for agent in range(counted.shape[1])]
-            rows = [(agent, index) for agent, index in rows if len(index)]
             terms["feature_velocity"] = sum(velocity_loss(estimate[index, :, agent], target[index, :, agent])
-                                            for agent, index in rows) / len(rows)
+                                            for agent, index in agent_rows) / len(agent_rows)
         total = total + weights.velocity * terms["feature_velocity"]
     terms["loss"] = total
     return terms
 
 
-def _counted_windows(states: tuple[AgentState, ...], counted: torch.Tensor) -> tuple[AgentState, ...]:
-    """Each agent's state (batch first) restricted to the windows that count it, counted (B, A) bool; an agent
-    that no window counts is left out."""
-    rows = [torch.nonzero(counted[:, agent]).flatten() for agent in range(len(states))]
-    return tuple(state.map_tensors(lambda x, index=index: x[index]) for state, index in zip(states, rows) if len(index))
+def _counted_windows(states: tuple[AgentState, ...], agent_rows: list) -> tuple[AgentState, ...]:
+    """The states (one per agent, batch first) of the agents in ``agent_rows``, [(agent, window indices)], each
+    restricted to its windows."""
+    return tuple(states[agent].map_tensors(lambda x, index=index: x[index]) for agent, index in agent_rows)
 
 
 def optimizer_update(loss: torch.Tensor, model: nn.Module, optimizer: torch.optim.Optimizer, grad_clip: float,
