@@ -222,7 +222,7 @@ def _compared_section(title: str, intro: str, selected: Sequence[dict], rows: Se
     by_name = {row["name"]: row for row in rows}
     pairs = []
     for row in selected:
-        for reference in (by_name[name] for name in row["compare"] if name in by_name):
+        for reference in (by_name[name] for name in row["compare"]):
             pairs.append((reference, _paper_figures(paper.TABLE_III, reference, source)))
         pairs.append((row, _paper_figures(paper_figures, row, source)))
     return f"## {title}\n\n{intro}\n\n" + _mpjpe_table(pairs, _SHORT_KEYS, report_roles(rows), source)

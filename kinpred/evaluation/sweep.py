@@ -56,7 +56,7 @@ def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
     by_name = {row["name"]: row for row in rows}
     out = {}
     for row in rows:
-        for reference in (by_name[name] for name in row["compare"] if name in by_name):
+        for reference in (by_name[name] for name in row["compare"]):
             out[f"{row['name']} / {reference['name']}"] = {
                 agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in row_roles(row)}
     return out

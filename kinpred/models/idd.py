@@ -409,12 +409,12 @@ class IDD(Predictor):
             z = base + residual
         return copy_observed(z, window, observed_mask)
 
-    def _mean_path_losses(self, base: torch.Tensor, window: torch.Tensor, observed_mask: torch.Tensor) -> dict:
+    def _mean_path_losses(self, base: torch.Tensor, window: torch.Tensor, observed_mask: torch.Tensor,
+                          counted: torch.Tensor) -> dict:
         """siMLPe's losses on the mean: per-joint (token) L2 on the unobserved entries ("mean_path") and
         the per-joint L2 of the velocity error from the last observed frame on ("mean_velocity"), each on the
-        agents the window counts (:func:`kinpred.models.masks.counted_agents`)."""
+        agents the window counts, counted (B, A) (:func:`kinpred.models.masks.counted_agents`)."""
         estimate = copy_observed(base, window, observed_mask)
-        counted = counted_agents(observed_mask)                                       # (B, A)
         unobserved = ((~observed_mask) & counted[:, None]).to(window.dtype)
         error = per_token_l2(estimate - window, self.tokens).mean(-1)                 # (B, T, A)
         velocity = per_token_l2(torch.diff(estimate[:, self.observed - 1:] - window[:, self.observed - 1:], dim=1),
@@ -435,16 +435,16 @@ class IDD(Predictor):
         amplified by 1/√ᾱ_t (about 1000 at the last step of the cosine schedule)."""
         check_window(window, observed_mask, self.agents, self.dim)
         condition, side_mask, base = self._prepare(window, observed_mask)
-        losses = {} if self.mean_path is None else self._mean_path_losses(base, window, observed_mask)
+        # the agents whose future counts (under delayed coupling the target: counted_agents); the others'
+        # residual is 0, as an observed entry's
+        counted = counted_agents(observed_mask)
+        losses = {} if self.mean_path is None else self._mean_path_losses(base, window, observed_mask, counted)
         # the windows the diffusion loss sees (all, or the first diffusion_windows); the estimate of the
         # others is the mean
         full = window, observed_mask, base
         n = self.config.diffusion_windows or window.shape[0]
-        window, observed_mask, condition, side_mask, base = (
-            None if x is None else x[:n] for x in (window, observed_mask, condition, side_mask, base))
-        # the agents whose future counts (under delayed coupling the target: counted_agents); the others'
-        # residual is 0, as an observed entry's
-        counted = counted_agents(observed_mask)
+        window, observed_mask, condition, side_mask, base, counted = (
+            None if x is None else x[:n] for x in (window, observed_mask, condition, side_mask, base, counted))
         if self.mean_path is None:
             x0 = window if base is None else self._dct((window - base.detach()) * counted[:, None, :, None])
         else:
