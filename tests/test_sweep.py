@@ -11,6 +11,7 @@ from kinpred.cli import main
 from kinpred.data.synth.dataset import read_settings
 from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import load_plan
+from kinpred.evaluation.sweep import ratio_panels
 
 PLAN = """
 name = "tiny-interaction"
@@ -40,6 +41,8 @@ def test_sweep_generates_each_coupling_and_reports_ratios_beside_the_probe(tmp_p
     assert main(["experiment", "--plan", str(plan_path), "--out", str(out)]) == 0
     summary = json.loads((out / "sweep.json").read_text())
     assert [point["coupling"] for point in summary["points"]] == [0.0, 1.5]
+    # both ratios compare the same two models (one evaluated on another split): one plot panel
+    assert summary["panels"] == [["Const-Vel / Zero-Vel", "Const-Vel / Zero-Vel, validation"]]
     for point in summary["points"]:
         assert read_settings(out / "data" / f"c{point['coupling']:g}")["coupling"] == point["coupling"]
         rows = {row["name"]: row for row in json.loads((out / f"c{point['coupling']:g}" / "results.json").read_text())}
@@ -112,3 +115,6 @@ def test_the_interaction_plan_loads():
         "IDD delayed": ("IDD", "IDD, 4 epochs")}
     assert {entry.run_key: entry.epochs for entry in plan.entries} == {
         "tcd": None, "idd_position": None, "idd_position_5_epochs": 5, "idd_position_4_epochs": 4, "idd_delayed": None}
+    # one plot panel per pair of compared configs: IDD against TCD at two budgets, delayed IDD against IDD at two
+    assert ratio_panels(plan) == [["IDD / TCD", "IDD, 5 epochs / TCD"],
+                                  ["IDD delayed / IDD", "IDD delayed / IDD, 4 epochs"]]

@@ -12,7 +12,8 @@ the plan's entries are trained and evaluated into ``<out>/c<C>/results.json``, a
 probe (:mod:`kinpred.data.synth.probe`) measures how much the partner's past tells. Every entry with a
 ``compare`` gives a ratio per agent and compared entry, entry / compared entry, of average MPJPE (IDD / TCD:
 what predicting both people together gains; delayed IDD / IDD: what seeing the partner longer gains).
-``report.md`` puts the ratios beside the probe gains in a table and a plot against C.
+``report.md`` puts the ratios beside the probe gains in a table and a plot against C, one panel per pair of
+compared models (:func:`ratio_panels`).
 """
 
 from __future__ import annotations
@@ -50,6 +51,11 @@ def checked_sweep(table: dict, path: Path) -> dict:
             "data_seed": table.get("data_seed", 0)}
 
 
+def ratio_name(entry: str, compared: str) -> str:
+    """The name of the ratio of an entry over an entry it is compared with."""
+    return f"{entry} / {compared}"
+
+
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
     """{"<entry> / <compared entry>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each
     row and each entry it is compared with."""
@@ -57,9 +63,22 @@ def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
     out = {}
     for row in rows:
         for reference in (by_name[name] for name in row["compare"]):
-            out[f"{row['name']} / {reference['name']}"] = {
+            out[ratio_name(row["name"], reference["name"])] = {
                 agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in row_roles(row)}
     return out
+
+
+def ratio_panels(plan: Plan) -> list[list[str]]:
+    """The plan's ratio names grouped by the two models each compares (the entries' configs or baselines), in
+    plan order: one plot panel per question (IDD against TCD, delayed IDD against IDD), its lines the budgets
+    and evaluations it is asked at."""
+    by_name = {entry.name: entry for entry in plan.entries}
+    model = lambda entry: str(entry.config) if entry.config is not None else entry.baseline  # noqa: E731
+    panels: dict[tuple, list[str]] = {}
+    for entry in plan.entries:
+        for name in entry.compare:
+            panels.setdefault((model(entry), model(by_name[name])), []).append(ratio_name(entry.name, name))
+    return list(panels.values())
 
 
 def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True) -> dict:
@@ -81,9 +100,9 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
         errors = partner_information(data_dir)
         points.append({"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors),
                        "probe_mm": errors})
-    summary = {"plan": plan.name, "preset": plan.sweep["preset"], "points": points}
+    summary = {"plan": plan.name, "preset": plan.sweep["preset"], "panels": ratio_panels(plan), "points": points}
     (out_dir / SWEEP_NAME).write_text(json.dumps(summary, indent=1) + "\n")
-    image = plot_sweep(points, out_dir / "interaction_vs_coupling.png")
+    image = plot_sweep(points, summary["panels"], out_dir / "interaction_vs_coupling.png")
     (out_dir / "report.md").write_text(render_sweep(summary, image.name, plan.description))
     return summary
 
@@ -105,30 +124,34 @@ def _agents(points: Sequence[dict]) -> list[str]:
     return list(points[0]["probe"])
 
 
-def plot_sweep(points: Sequence[dict], path: str | Path) -> Path:
-    """PNG: the MPJPE ratios (left) and the probe gains (right) against the coupling, per agent."""
+def plot_sweep(points: Sequence[dict], panels: Sequence[Sequence[str]], path: str | Path) -> Path:
+    """PNG against the coupling: one panel per group of MPJPE ratios (``panels``: ratio names, as
+    :func:`ratio_panels`), a line per ratio and agent, and the probe's gains per agent in the last panel."""
     from matplotlib.figure import Figure
 
     from kinpred.evaluation.plots import agent_color, save_figure
 
     couplings = [point["coupling"] for point in points]
     agents = _agents(points)
-    figure = Figure(figsize=(11, 4.2), layout="constrained")
-    left, right = figure.subplots(1, 2)
-    for k, name in enumerate(points[0]["ratios"]):
-        for n, agent in enumerate(agents):
-            left.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=agent_color(n),
-                      linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name}, {agent}")
-        for kind, style in (("partner", "-"), ("delayed", "--")):
+    figure = Figure(figsize=(4.4 * (len(panels) + 1), 4.4), layout="constrained")
+    axes = figure.subplots(1, len(panels) + 1, squeeze=False)[0]
+    for ax, names in zip(axes, panels):
+        for k, name in enumerate(names):
             for n, agent in enumerate(agents):
-                if k == 0:
-                    right.plot(couplings, [100 * p["probe"][agent][kind] for p in points], marker="o",
-                               color=agent_color(n), linestyle=style, label=f"{kind} gain, {agent}")
-    left.axhline(1.0, color="0.6", linewidth=0.8)
-    left.set(xlabel="coupling C", ylabel="average MPJPE ratio", title="models")
-    right.axhline(0.0, color="0.6", linewidth=0.8)
-    right.set(xlabel="coupling C", ylabel="error reduction (%)", title="linear probe")
-    for ax in (left, right):
+                ax.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=agent_color(n),
+                        linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name}, {agent}")
+        ax.axhline(1.0, color="0.6", linewidth=0.8)
+        ax.set(xlabel="coupling C", ylabel="average MPJPE ratio", title=names[0])
+    for ax in axes[1:len(panels)]:
+        ax.sharey(axes[0])
+    probe = axes[-1]
+    for kind, style in (("partner", "-"), ("delayed", "--")):
+        for n, agent in enumerate(agents):
+            probe.plot(couplings, [100 * p["probe"][agent][kind] for p in points], marker="o",
+                       color=agent_color(n), linestyle=style, label=f"{kind} gain, {agent}")
+    probe.axhline(0.0, color="0.6", linewidth=0.8)
+    probe.set(xlabel="coupling C", ylabel="error reduction (%)", title="linear probe")
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     figure.suptitle(f"Interaction against the generator's coupling ({DataSource().note})")
