@@ -83,7 +83,8 @@ def ratio_panels(plan: Plan) -> list[list[str]]:
 
 def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True) -> dict:
     """Generate, train, evaluate and probe at every coupling of ``plan.sweep``; write SWEEP_NAME and
-    ``report.md`` under ``out_dir``; return {"couplings": [...], "points": [{coupling, ratios, probe}]}."""
+    ``report.md`` under ``out_dir``; return what SWEEP_NAME holds: {"plan", "preset", "panels" (:func:`ratio_panels`),
+    "points": [{coupling, ratios, probe, probe_mm}]}."""
     from kinpred.data.synth.dataset import claim_dataset
     from kinpred.data.synth.probe import gains, partner_information
 
