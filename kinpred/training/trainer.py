@@ -122,8 +122,8 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     counted = counted_agents(mask)
     # under delayed coupling, (agent, the indices of the windows whose target it is) for each agent some window counts
     agent_rows = None if bool(counted.all()) else [
-        (agent, index) for agent, index in ((agent, torch.nonzero(counted[:, agent]).flatten())
-                                            for agent in range(counted.shape[1])) if len(index)]
+        (agent, torch.nonzero(counted[:, agent]).flatten()) for agent in range(counted.shape[1])
+        if bool(counted[:, agent].any())]
     features, transform = codec.encode(*states)
     target = normalizer.normalize(features)
     model_losses, estimate = step_module(target, mask)
