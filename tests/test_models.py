@@ -8,7 +8,7 @@ import torch
 
 from kinpred.errors import KinpredError
 from kinpred.models import (MODEL_CONFIGS, IDDConfig, SiMLPeConfig, build_model, delayed_masks, observed_mask)
-from kinpred.models.base import network_ablated
+from kinpred.models.base import gather_frames, hold_last_observed, network_ablated
 from kinpred.models.baselines import constant_velocity
 from kinpred.representations import get_representation
 
@@ -64,6 +64,26 @@ def test_zero_and_constant_velocity_by_hand():
     const = build_model("const_vel", None, 1, (slice(0, 1),), 3, 2).predict(window, mask)
     assert const[0, 0, :, 0, 0].tolist() == [1, 3, 6, 9, 12]
     assert const[0, 0, :, 1, 0].tolist() == [0, 0, 2, 4, 6]
+
+
+def test_gather_frames_and_hold_last_observed_per_window_and_agent_against_loops():
+    # 3 windows, 5 frames, 2 agents, 4 features; every (window, agent) its own frame index, and under a delayed
+    # mask each agent its own last observed frame
+    window = torch.randn(3, 5, 2, 4, generator=torch.Generator().manual_seed(0))
+    index = torch.randint(0, 5, (3, 5, 2), generator=torch.Generator().manual_seed(1))
+    picked = gather_frames(window, index)
+    for b in range(3):
+        for t in range(5):
+            for a in range(2):
+                assert torch.equal(picked[b, t, a], window[b, index[b, t, a], a])
+    # (3, 5, 2): one agent or the other seen 2 frames longer, then both seen for 3 frames
+    mask = torch.cat([delayed_masks(5, 2, 2), observed_mask(5, 3).expand(1, 5, 2)])
+    held = hold_last_observed(window, mask)
+    for b in range(3):
+        for a in range(2):
+            last = int(mask[b, :, a].nonzero().max())
+            assert torch.equal(held[b, last:, a], window[b, last, a].expand(5 - last, 4))
+            assert torch.equal(held[b, :last + 1, a], window[b, :last + 1, a])
 
 
 def test_constant_velocity_with_a_fading_velocity_by_hand():
