@@ -1,5 +1,6 @@
 """Windows: counts by the protocol formula, content against scipy FK of the written angles, the cache."""
 
+import dataclasses
 import os
 import time
 
@@ -161,3 +162,42 @@ def test_bench_reports_the_window_set_it_loaded(dataset):
     # 60 + 50 frames at 24 fps, 2 takes; per frame and agent 3 + 21*9 + 21*3 floats, per take and agent 21*3.
     assert (result.takes, result.frames, result.windows) == (2, 110, 6)
     assert result.memory_mb * 2**20 == 2 * 4 * (110 * (3 + 189 + 63) + 2 * 63)
+
+
+def _heading_frame(rotation: np.ndarray, pelvis: np.ndarray):
+    """World -> an agent's heading frame by hand: the yaw of its root's forward axis (R e_z on the floor) turned
+    to +z, the floor point under its pelvis at the origin."""
+    forward = rotation @ np.array([0.0, 0.0, 1.0])
+    turn = Rotation.from_euler("y", -np.arctan2(forward[0], forward[2])).as_matrix()
+    floor = pelvis * np.array([1.0, 0.0, 1.0])
+    return lambda points: (points - floor) @ turn.T
+
+
+def test_stranger_partners_stand_where_the_recorded_partner_stood_and_move_as_another_window(dataset):
+    root, _ = dataset
+    own = load_windows(root, "train", progress=False)                 # 6 windows: 5 of AA-RM, 1 of BC-CC
+    strangers = own.with_stranger_partners()
+    assert strangers.stranger_windows(torch.arange(6)).tolist() == [3, 4, 5, 0, 1, 2]   # half the set away
+    cg, cr = own.get(torch.arange(6))
+    first, partner = strangers.get(torch.arange(6))
+    last = own.protocol.observed - 1
+    for field in ("positions", "root_translation", "local_rotations", "offsets"):
+        assert torch.equal(getattr(first, field), getattr(cg, field))          # the first agent is its own
+    for window, other in enumerate([3, 4, 5, 0, 1, 2]):
+        # the stranger, seen from this window's caregiver, is where it stood seen from its own caregiver
+        ours = _heading_frame(cg.local_rotations[window, last, 0].double().numpy(),
+                              cg.positions[window, last, 0].double().numpy())
+        theirs = _heading_frame(cg.local_rotations[other, last, 0].double().numpy(),
+                                cg.positions[other, last, 0].double().numpy())
+        np.testing.assert_allclose(ours(partner.positions[window].double().numpy()),
+                                   theirs(cr.positions[other].double().numpy()), atol=1e-4)
+        # a rigid move: the stranger's body, its joints' rotations below the root and its offsets are its own
+        assert torch.allclose(partner.local_rotations[window, :, 1:], cr.local_rotations[other, :, 1:])
+        assert torch.equal(partner.offsets[window], cr.offsets[other])
+        np.testing.assert_allclose(partner.positions[window, :, 0].numpy(),
+                                   (partner.root_translation[window] + partner.offsets[window, 0]).numpy(), atol=1e-5)
+    with pytest.raises(KinpredError, match="two agents and two windows.* 1 agent"):
+        dataclasses.replace(own, agents=own.agents[:1]).with_stranger_partners()
+    with pytest.raises(KinpredError, match="two agents and two windows.* 1 window"):   # a window is no stranger
+        one = dataclasses.replace(own, window_take=own.window_take[:1], window_start=own.window_start[:1])
+        one.with_stranger_partners()

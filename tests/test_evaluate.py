@@ -159,6 +159,9 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         run.format("a", 2) + run.format("b", 3): "entry 'b' shares the run 'run' with an entry of another config",
         run.format("a", 2) + run.format("b", 3) + 'run = "../b"\n': "entries[1].run must be a name",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nrun = "z"\n': "only for a run config",
+        '[[entries]]\nname = "a"\nbaseline = "zero_vel"\npartners = "strangers"\n': "entries[0].partners must be",
+        run.format("a", 2) + 'partners = "nobody"\n': "entries[0].partners must be recorded or strangers",
+        run.format("a", 2) + run.format("b", 2) + 'partners = "strangers"\n': "other partners",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", 1]\n': "entries[0].compare must be",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", "b"]\n': "compares with unknown entry 'b'",
     }
@@ -171,6 +174,12 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
     # One config at two budgets: the second entry's run has its own name, so its own directory.
     two = load_plan(_write_plan(tmp_path / "two.toml", run.format("a", 2) + run.format("b", 3) + 'run = "run-3"\n'))
     assert [(entry.run_key, entry.epochs) for entry in two.entries] == [("run", 2), ("run-3", 3)]
+    # An entry's partners reach its run's config; the other entries' configs keep the recorded partners.
+    from kinpred.evaluation.experiment import entry_config
+
+    alone = load_plan(_write_plan(tmp_path / "alone.toml", run.format("a", 2) + run.format("b", 2)
+                                  + 'partners = "strangers"\nrun = "strangers"\n'))
+    assert [entry_config(entry, alone).data.partners for entry in alone.entries] == ["recorded", "strangers"]
 
 
 def test_experiment_of_baselines_writes_results_report_and_plots(dataset, tmp_path):
@@ -251,3 +260,18 @@ def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_
     own = load_plan(_write_plan(tmp_path / "own.toml", f"epochs = 18\nmirror = 1\n{entry}epochs = 7\n"))
     train = entry_config(own.entries[0], own).train
     assert (train.epochs, train.mirror, train.lr) == (7, 1.0, 0.002)
+
+
+def test_a_run_trained_with_stranger_partners_is_evaluated_with_them(dataset):
+    import dataclasses
+
+    from kinpred.training.config import DataConfig, RunConfig
+
+    windows = load_windows(dataset, "test", progress=False)
+    zero_vel = baseline_run("zero_vel")
+    strangers = dataclasses.replace(zero_vel, config=RunConfig(data=DataConfig(partners="strangers")))
+    row = evaluate(strangers, windows, split="test", progress=False)
+    moved = evaluate(zero_vel, windows.with_stranger_partners(), split="test", progress=False)
+    recorded = evaluate(zero_vel, windows, split="test", progress=False)
+    # where the receiver stands relative to the caregiver is the stranger's, not the recorded partner's
+    assert row["relative_pelvis_mm"] == moved["relative_pelvis_mm"] != recorded["relative_pelvis_mm"]

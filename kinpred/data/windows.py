@@ -27,6 +27,7 @@ from kinpred.data.protocol import Protocol
 from kinpred.data.resample import resample_take
 from kinpred.data.splits import split_takes
 from kinpred.errors import KinpredError
+from kinpred.representations.frame import RigidTransform, relative_placement
 from kinpred.skeleton.bvh import read_bvh, read_bvh_header
 from kinpred.skeleton.fk import ForwardKinematics
 from kinpred.skeleton.hhi import is_hhi_skeleton
@@ -190,6 +191,7 @@ class WindowSet:
     joint_names: tuple[str, ...]
     channel_orders: tuple[str, ...]
     description: DatasetDescription
+    stranger_partners: bool = False
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -222,10 +224,37 @@ class WindowSet:
         frames = (first[:, None] + torch.arange(self.protocol.window, device=first.device)).reshape(-1)
         return take, frames, (len(indices), self.protocol.window)
 
+    def with_stranger_partners(self) -> "WindowSet":
+        """The same windows, but every agent after the first taken from the window half the set away
+        (:meth:`stranger_windows`) and moved rigidly to stand relative to the first agent as it stood relative to
+        its own at the last observed frame (:func:`kinpred.representations.frame.relative_placement`): a partner
+        where partners stand whose motion tells nothing of this window's (a run's ``data.partners = "strangers"``:
+        the same model with the partner's information taken away)."""
+        if len(self.agents) < 2 or len(self) < 2:
+            raise KinpredError(f"stranger partners need two agents and two windows; these windows have "
+                               f"{len(self.agents)} agent(s) and {len(self)} window(s)")
+        return dataclasses.replace(self, stranger_partners=True)
+
+    def stranger_windows(self, indices: torch.Tensor) -> torch.Tensor:
+        """(B,) the window whose partners stand in for those of each window ``indices`` (B,): the one half the set
+        away, of another take wherever no take holds half the windows."""
+        indices = torch.as_tensor(indices, dtype=torch.long, device=self.window_start.device)
+        return (indices + len(self) // 2) % len(self)
+
     def get(self, indices: torch.Tensor) -> tuple[AgentState, ...]:
         """Windows ``indices`` (B,) (a LongTensor or a list) -> one state per agent (HHI-Assist: cg, cr), each
         positions (B, T, J, 3), root_translation (B, T, 3),
-        local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame."""
+        local_rotations (B, T, J, 3, 3), offsets (B, J, 3); T = protocol.window, float32, world frame.
+        With stranger partners (:meth:`with_stranger_partners`), the agents after the first are strangers."""
+        states = self._own_states(indices)
+        if not self.stranger_partners:
+            return states
+        strangers = self._own_states(self.stranger_windows(indices))
+        placement = relative_placement(states[0], strangers[0], self.protocol.observed - 1)
+        return (states[0], *(placement.apply(state) for state in strangers[1:]))
+
+    def _own_states(self, indices: torch.Tensor) -> tuple[AgentState, ...]:
+        """:meth:`get`'s states with every agent of the window itself."""
         take, frames, shape = self._frames(indices)
 
         def gather(stacked: torch.Tensor) -> torch.Tensor:  # index_select: about 2x faster than [frames]
@@ -237,12 +266,23 @@ class WindowSet:
 
     def recorded(self, indices: torch.Tensor) -> tuple[torch.Tensor, ...] | None:
         """Windows ``indices`` (B,) -> each agent's recorded positions (B, T, J, 3), for datasets of position
-        files (what predictions are scored against); None for the others (the recorded motion is ``get``'s)."""
+        files (what predictions are scored against; with stranger partners, the strangers' moved as in
+        :meth:`get`); None for the others (the recorded motion is ``get``'s)."""
         if any(agent.recorded is None for agent in self.agents):
             return None
-        _, frames, shape = self._frames(indices)
-        return tuple(agent.recorded.index_select(0, frames).reshape(*shape, *agent.recorded.shape[1:])
-                     for agent in self.agents)
+
+        def positions(windows: torch.Tensor) -> tuple[torch.Tensor, ...]:
+            _, frames, shape = self._frames(windows)
+            return tuple(agent.recorded.index_select(0, frames).reshape(*shape, *agent.recorded.shape[1:])
+                         for agent in self.agents)
+
+        if not self.stranger_partners:
+            return positions(indices)
+        others = self.stranger_windows(indices)
+        move = relative_placement(self._own_states(indices)[0], self._own_states(others)[0],
+                                  self.protocol.observed - 1)
+        per_joint = RigidTransform(move.rotation[:, None, None], move.translation[:, None, None])
+        return (positions(indices)[0], *(per_joint.apply_points(p) for p in positions(others)[1:]))
 
 
 def _take_layout(root: Path, takes: list, protocol: Protocol, cache: TakeCache, description: DatasetDescription,

@@ -32,11 +32,12 @@ A plan is a TOML file::
     paper = "Zero-Vel"        # the paper's row to print beside this one (kinpred.evaluation.paper)
     compare = "IDD positions" # optional: the entry (or list of entries) this one is compared with
     epochs = 6                # optional: this entry's run trains for so many epochs (beats the plan's epochs)
+    partners = "strangers"    # optional: the run's data.partners (strangers: the partner's information taken away)
     run = "idd_6_epochs"      # optional: the run's directory name (default: the config's stem)
 
 Entries of one run (one ``run`` name, by default the config's stem) share it, trained once into
-``<out>/runs/<run>``; they must name the same config and agree on ``epochs``. So a config trained at two budgets
-needs a ``run`` name for one of them.
+``<out>/runs/<run>``; they must name the same config and agree on ``epochs`` and ``partners``. So a config trained at
+two budgets needs a ``run`` name for one of them.
 """
 
 from __future__ import annotations
@@ -73,6 +74,7 @@ class PlanEntry:
     paper: str | None = None
     compare: tuple[str, ...] = ()
     epochs: int | None = None
+    partners: str | None = None
     run: str | None = None
 
     @property
@@ -104,7 +106,7 @@ class Plan:
 
 _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "delayed": bool, "samples": int,
                 "aggregate": str, "sampler": str, "steps": int, "paper": str, "compare": (str, list), "epochs": int,
-                "run": str}
+                "partners": str, "run": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
                "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int,
                "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
@@ -152,6 +154,9 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
     if "epochs" in values and ("baseline" in values or range_violation("train", "epochs", values["epochs"])):
         raise KinpredError(f"{where}.epochs must be at least 1, and only for a run config", path=path)
+    if "partners" in values and ("baseline" in values or values["partners"] not in ("recorded", "strangers")):
+        raise KinpredError(f"{where}.partners must be recorded or strangers, and only for a run config, "
+                           f"got {values['partners']!r}", path=path)
     if "run" in values and ("baseline" in values or not values["run"].replace("_", "").replace("-", "").isalnum()):
         raise KinpredError(f"{where}.run must be a name of letters, digits, '_' and '-', and only for a run config, "
                            f"got {values['run']!r}", path=path)
@@ -190,10 +195,11 @@ def load_plan(path: str | Path) -> Plan:
         for other in entry.compare:
             if other not in names:
                 raise KinpredError(f"entry {entry.name!r} compares with unknown entry {other!r}", path=path)
-        training = (entry.config, entry.epochs)
+        training = (entry.config, entry.epochs, entry.partners)
         if training_by_run.setdefault(entry.run_key, training) != training:
             raise KinpredError(f"entry {entry.name!r} shares the run {entry.run_key!r} with an entry of another "
-                               "config or other epochs (give one of them its own run = \"...\")", path=path)
+                               "config, other epochs or other partners (give one of them its own run = \"...\")",
+                               path=path)
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
     _check_overrides(document, path)
@@ -241,13 +247,15 @@ def plan_overrides(plan: Plan) -> dict[str, dict]:
 
 def entry_config(entry: PlanEntry, plan: Plan):
     """The entry's RunConfig with the plan's overrides (:func:`plan_overrides`) applied, then the entry's
-    epochs."""
+    epochs and partners."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
     overrides = plan_overrides(plan)
     if entry.epochs is not None:
         overrides.setdefault("train", {})["epochs"] = entry.epochs
+    if entry.partners is not None:
+        overrides.setdefault("data", {})["partners"] = entry.partners
     for section, values in overrides.items():
         config = dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **values)})
     return config

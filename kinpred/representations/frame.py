@@ -86,3 +86,12 @@ def canonical_transform(anchor: AgentState, frame: int) -> RigidTransform:
     rotation = rotation_about_y(-heading_yaw(anchor.local_rotations[..., frame, 0, :, :]))
     floor_point = anchor.positions[..., frame, 0, :] * anchor.positions.new_tensor((1.0, 0.0, 1.0))
     return RigidTransform(rotation, -(rotation @ floor_point[..., None])[..., 0])
+
+
+def relative_placement(anchor: AgentState, their_anchor: AgentState, frame: int) -> RigidTransform:
+    """The rigid move (a turn about the vertical and a shift, batched as the anchors) that puts what stood
+    relative to ``their_anchor`` at ``frame`` where it stands relative to ``anchor``: the two anchors' canonical
+    frames (:func:`canonical_transform`) made one, x -> R_aᵀ (R_b x + t_b - t_a)."""
+    ours, theirs = canonical_transform(anchor, frame), canonical_transform(their_anchor, frame)
+    back = ours.rotation.transpose(-1, -2)
+    return RigidTransform(back @ theirs.rotation, (back @ (theirs.translation - ours.translation)[..., None])[..., 0])

@@ -40,6 +40,9 @@ class DataConfig:
         or "per_agent": each target agent has a network of its own (kinpred.models.per_agent).
     max_train_windows: use only this many training windows (evenly spaced over the split), None = all.
     max_val_windows: validation windows scored after each validation epoch (evenly spaced), None = all.
+    partners: "recorded" (each window's own), or "strangers": in training and in every evaluation of the run,
+        each partner taken from another window and placed where the recorded partner stood
+        (kinpred.data.WindowSet.with_stranger_partners): the model without its partner's information.
     """
 
     observed: int = 24
@@ -56,6 +59,7 @@ class DataConfig:
                        "pretrain"] = "val"
     max_train_windows: int | None = None
     max_val_windows: int | None = None
+    partners: Literal["recorded", "strangers"] = "recorded"
     observed_s: float | None = None
     future_s: float | None = None
 

@@ -34,6 +34,15 @@ def window_masks(frames: int, observed: int, delay: int | None, agents: int = 2)
     return delayed_masks(frames, observed, delay, agents)
 
 
+def partnered_windows(windows, config: RunConfig | None):
+    """The windows (a :class:`kinpred.data.WindowSet`) as a run of ``config`` sees them, in training and in every
+    evaluation: with ``data.partners = "strangers"`` each partner a stranger
+    (:meth:`kinpred.data.WindowSet.with_stranger_partners`); as they are otherwise and for baselines (None)."""
+    if config is None or config.data.partners == "recorded" or windows is None:
+        return windows
+    return windows.with_stranger_partners()
+
+
 def run_model(config: RunConfig, representation, observed: int, future: int, agents: int):
     """The untrained predictor of ``config`` for windows of observed + future frames of ``agents`` agents: one
     model, or one per target agent (``data.delayed_networks = "per_agent"``)."""

@@ -40,7 +40,8 @@ from kinpred.training.ddp import (all_gather_objects, all_reduce_max_, all_reduc
                                   init_distributed)
 from kinpred.training.ema import ParameterAverage
 from kinpred.training.precision import apply_speedups
-from kinpred.training.run import aggregate_samples, make_codec, predict_features, run_model, window_masks
+from kinpred.training.run import (aggregate_samples, make_codec, partnered_windows, predict_features, run_model,
+                                  window_masks)
 
 LOG_NAME = "log.csv"
 CONFIG_NAME = "config.toml"
@@ -362,6 +363,7 @@ def _train_on_windows(config: RunConfig, train_windows, val_windows, out_dir: Pa
         save_config(config, out_dir / CONFIG_NAME)
 
     data = config.data
+    train_windows, val_windows = (partnered_windows(windows, config) for windows in (train_windows, val_windows))
     if len(train_windows) == 0:
         raise KinpredError(f"the training split {data.train_split!r} has no windows")
     protocol = train_windows.protocol
