@@ -111,10 +111,12 @@ def test_the_interaction_plan_loads():
     plan = load_plan(Path(__file__).parent.parent / "configs" / "experiments" / "interaction.toml")
     assert plan.sweep["couplings"] == [0.0, 1.0, 2.0]
     assert {entry.name: entry.compare for entry in plan.entries} == {
-        "TCD": (), "IDD": ("TCD",), "IDD, 5 epochs": ("TCD",), "IDD, 4 epochs": (),
-        "IDD delayed": ("IDD", "IDD, 4 epochs")}
-    assert {entry.run_key: entry.epochs for entry in plan.entries} == {
-        "tcd": None, "idd_position": None, "idd_position_5_epochs": 5, "idd_position_4_epochs": 4, "idd_delayed": None}
-    # one plot panel per pair of compared configs: IDD against TCD at two budgets, delayed IDD against IDD at two
-    assert ratio_panels(plan) == [["IDD / TCD", "IDD, 5 epochs / TCD"],
+        "TCD": (), "IDD": ("TCD", "IDD, strangers"), "IDD, strangers": (), "IDD, 5 epochs": ("TCD",),
+        "IDD, 4 epochs": (), "IDD delayed": ("IDD", "IDD, 4 epochs")}
+    assert {entry.run_key: (entry.epochs, entry.partners) for entry in plan.entries} == {
+        "tcd": (None, None), "idd_position": (None, None), "idd_position_strangers": (None, "strangers"),
+        "idd_position_5_epochs": (5, None), "idd_position_4_epochs": (4, None), "idd_delayed": (None, None)}
+    # one plot panel per pair of compared configs: IDD against TCD at two budgets, IDD against itself with
+    # strangers for partners, delayed IDD against IDD at two budgets
+    assert ratio_panels(plan) == [["IDD / TCD", "IDD, 5 epochs / TCD"], ["IDD / IDD, strangers"],
                                   ["IDD delayed / IDD", "IDD delayed / IDD, 4 epochs"]]
