@@ -220,3 +220,21 @@ def test_a_bad_keypoint_description_is_one_line_naming_the_key(dataset, tmp_path
     description.write_text(change(description.read_text()))
     code, _, err = run_cli(capsys, "inspect", root)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "dataset.toml" in err and key in err
+
+
+def test_stranger_partners_carry_their_recorded_positions_along(dataset):
+    root, _ = dataset
+    windows = load_windows(root, "test", progress=False)
+    every = np.arange(len(windows))
+    strangers = windows.with_stranger_partners()
+    others = strangers.stranger_windows(every).numpy()
+    fitted, recorded = windows.get(every), windows.recorded(every)
+    moved_fitted, moved_recorded = strangers.get(every), strangers.recorded(every)
+    assert np.array_equal(moved_recorded[0].numpy(), recorded[0].numpy(), equal_nan=True)   # the first agent's own
+    # one rigid move per window takes the stranger's fit and its recording alike: every recorded sample keeps its
+    # distance to every fitted joint of the same frame
+    def distances(fit, rec):
+        return np.linalg.norm(rec.double().numpy()[:, :, :, None] - fit.double().numpy()[:, :, None], axis=-1)
+    np.testing.assert_allclose(distances(moved_fitted[1].positions, moved_recorded[1]),
+                               distances(fitted[1].positions[others], recorded[1][others]), atol=1e-5)
+    assert not np.allclose(np.nan_to_num(moved_recorded[1].numpy()), np.nan_to_num(recorded[1][others].numpy()))
