@@ -70,6 +70,7 @@ def test_none_values_are_left_out_and_load_as_none(tmp_path):
     ('[representation]\nname = "rot6d"\nrotations = "world"\n', "representation.rotations must be one of"),
     ('[sample]\nsampler = "plms"\n', "sample.sampler must be one of"),
     ('[data]\nmax_train_windows = 1.5\n', "data.max_train_windows must be int"),
+    ('[data]\npartners = "nobody"\n', "data.partners must be one of 'recorded', 'strangers'"),
     ('[model]\nname = "gpt"\n', "model.name must be one of"),
     # model values are checked when the config is read (not after the data are loaded), against its window
     ('[model]\nname = "idd"\nmean_path_width = 0\n', "idd: mean_path_width must be > 0"),
