@@ -13,6 +13,9 @@ AGGREGATES: tuple[str, ...] = ("mean", "median", "best")
 SAMPLER_NAMES: tuple[str, ...] = ("ddim", "ddpm")
 # An evaluation plan's split names and the data splits (kinpred.data.splits) they evaluate on.
 EVALUATION_SPLITS: dict[str, str] = {"test": "test", "val": "val", "generalization": "generalization_test"}
+# What `kinpred evaluate --ablate` takes away (kinpred.evaluation.evaluate): the learned network's contribution, or
+# the partner's information (every partner a stranger, kinpred.data.WindowSet.with_stranger_partners).
+ABLATIONS: tuple[str, ...] = ("network", "partner")
 # Parameter-free baselines (kinpred.training.run.baseline_run).
 BASELINES: tuple[str, ...] = ("zero_vel", "const_vel")
 # URDF joint limits (kinpred.skeleton.limits): AAOS ranges of motion, or +-pi.

@@ -107,7 +107,7 @@ def test_a_deterministic_model_counts_as_n_identical_samples(dataset):
             assert row["apd_mm"][agent][key] == pytest.approx(0.0, abs=1e-6)
 
 
-def test_cli_ablate_network_leaves_a_baseline_unchanged_and_is_recorded(dataset, tmp_path):
+def test_cli_ablate_is_recorded_network_leaves_a_baseline_and_partner_moves_its_partner(dataset, tmp_path):
     rows = []
     for extra in ([], ["--ablate", "network"]):
         out = tmp_path / f"zero{len(extra)}.json"
@@ -116,6 +116,12 @@ def test_cli_ablate_network_leaves_a_baseline_unchanged_and_is_recorded(dataset,
         rows.append(json.loads(out.read_text()))
     assert rows[0]["ablate"] is None and rows[1]["ablate"] == "network"
     assert rows[0]["mpjpe_mm"] == rows[1]["mpjpe_mm"]
+    # --ablate partner on the CLI: recorded, and the receiver stands elsewhere relative to the caregiver
+    out = tmp_path / "strangers.json"
+    assert main(["evaluate", "--baseline", "const_vel", "--data", str(dataset), "--out", str(out),
+                 "--ablate", "partner"]) == 0
+    strangers = json.loads(out.read_text())
+    assert strangers["ablate"] == "partner" and strangers["relative_pelvis_mm"] != rows[0]["relative_pelvis_mm"]
 
 
 def test_cli_writes_the_json_row_and_rejects_bad_input(dataset, tmp_path, capsys):
@@ -262,7 +268,7 @@ def test_a_plan_overrides_the_epochs_the_mirrored_share_and_the_weight_decay_of_
     assert (train.epochs, train.mirror, train.lr) == (7, 1.0, 0.002)
 
 
-def test_a_run_trained_with_stranger_partners_is_evaluated_with_them(dataset):
+def test_a_run_trained_with_stranger_partners_is_evaluated_with_them_and_ablate_partner_swaps_them_in(dataset):
     import dataclasses
 
     from kinpred.training.config import DataConfig, RunConfig
@@ -275,3 +281,6 @@ def test_a_run_trained_with_stranger_partners_is_evaluated_with_them(dataset):
     recorded = evaluate(zero_vel, windows, split="test", progress=False)
     # where the receiver stands relative to the caregiver is the stranger's, not the recorded partner's
     assert row["relative_pelvis_mm"] == moved["relative_pelvis_mm"] != recorded["relative_pelvis_mm"]
+    # --ablate partner: the same strangers at test time, for a run trained with the recorded partners
+    ablated = evaluate(zero_vel, windows, split="test", progress=False, ablate="partner")
+    assert ablated["relative_pelvis_mm"] == moved["relative_pelvis_mm"] and ablated["ablate"] == "partner"

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from kinpred.choices import AGGREGATES, BASELINES, EVALUATION_SPLITS, SAMPLER_NAMES
+from kinpred.choices import ABLATIONS, AGGREGATES, BASELINES, EVALUATION_SPLITS, SAMPLER_NAMES
 from kinpred.cli.options import add_device_option, add_threads_option
 
 
@@ -25,9 +25,10 @@ def register(subparsers) -> None:
                         help="combine the samples: mean, median, or best (an oracle: best of N vs ground truth)")
     parser.add_argument("--sampler", choices=SAMPLER_NAMES, default=None, help="diffusion sampler (default: the run's)")
     parser.add_argument("--steps", type=int, default=None, help="sampler steps (default: the run's)")
-    parser.add_argument("--ablate", choices=("network",), default=None,
+    parser.add_argument("--ablate", choices=ABLATIONS, default=None,
                         help="network: the learned network's contribution zeroed (what is left: any linear or skip "
-                             "path; a model without one predicts the held last observed pose)")
+                             "path; a model without one predicts the held last observed pose); partner: every "
+                             "partner a stranger from another window, standing where the recorded one stood")
     parser.add_argument("--delayed", action="store_true", help="observe the partner 0.5 s longer (delayed coupling)")
     parser.add_argument("--max-windows", type=int, default=None, help="evaluate a random subset of this many windows")
     parser.add_argument("--batch-size", type=int, default=256, help="windows per batch (default 256)")

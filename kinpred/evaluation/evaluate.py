@@ -38,7 +38,7 @@ from collections.abc import Sequence
 import torch
 from tqdm.auto import tqdm
 
-from kinpred.choices import AGGREGATES
+from kinpred.choices import ABLATIONS, AGGREGATES
 from kinpred.errors import KinpredError
 from kinpred.evaluation.aggregate import best_of_n
 from kinpred.evaluation.interaction import InteractionAccumulator
@@ -178,19 +178,23 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     partner observed longer (delayed coupling); split: the split's name, recorded in the row; indices: (M,)
     the windows to evaluate (default all); seed: fixes the sampling noise and the trace's random windows
     without touching the caller's random state; ablate "network": the learned network's contribution zeroed
-    (any linear or skip path is left; a model without one predicts the held last observed pose). The N
+    (any linear or skip path is left; a model without one predicts the held last observed pose), "partner": every
+    partner a stranger (:meth:`kinpred.data.WindowSet.with_stranger_partners`), what the partner tells taken away
+    at test time. The N
     samples also give best_of_n_mm (an oracle), apd_mm and energy_score_mm (kinpred.evaluation.probabilistic).
     A run trained with ``data.partners = "strangers"`` is evaluated with stranger partners as it was trained.
     """
     from kinpred.training.run import partnered_windows
 
-    if ablate not in (None, "network"):
-        raise KinpredError(f"unknown ablation {ablate!r}; expected 'network'")
+    if ablate not in (None, *ABLATIONS):
+        raise KinpredError(f"unknown ablation {ablate!r}; expected one of {', '.join(ABLATIONS)}")
     if aggregate not in AGGREGATES:
         raise KinpredError(f"unknown aggregate {aggregate!r}; expected one of {', '.join(AGGREGATES)}")
     if samples < 1 or batch_size < 1:
         raise KinpredError(f"samples and batch_size must be at least 1, got {samples} and {batch_size}")
     windows = partnered_windows(windows, run.config)
+    if ablate == "partner":
+        windows = windows.with_stranger_partners()
     indices = torch.arange(len(windows)) if indices is None else torch.as_tensor(indices, dtype=torch.long)
     if len(indices) == 0:
         raise KinpredError(f"no windows to evaluate in split {split!r}")

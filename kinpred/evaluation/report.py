@@ -391,9 +391,9 @@ def write_report(path: str | Path, rows: Sequence[dict], title: str, **kwargs) -
 
 def format_row(row: dict) -> str:
     """A few lines of text summarizing one evaluation row (for the terminal)."""
+    ablated = f", {row['ablate']} ablated" if row.get("ablate") else ""
     lines = [f"{row_label(row)} [{row_representation(row)}] on {row['split']} ({row['windows']} windows, "
-             f"{row['samples']} sample(s), {row['aggregate']}{' = oracle' if row.get('oracle') else ''}"
-             f"{', network ablated' if row.get('ablate') else ''})"]
+             f"{row['samples']} sample(s), {row['aggregate']}{' = oracle' if row.get('oracle') else ''}{ablated})"]
     lines.append("       " + " ".join(f"{k:>7}" for k in _HORIZON_KEYS) + "   link |Δ| mm (vs last obs / calibrated)")
     for agent in row_roles(row):
         links = row["link_length_mm"][agent]
