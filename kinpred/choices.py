@@ -16,6 +16,8 @@ EVALUATION_SPLITS: dict[str, str] = {"test": "test", "val": "val", "generalizati
 # What `kinpred evaluate --ablate` takes away (kinpred.evaluation.evaluate): the learned network's contribution, or
 # the partner's information (every partner a stranger, kinpred.data.WindowSet.with_stranger_partners).
 ABLATIONS: tuple[str, ...] = ("network", "partner")
+# Whose partners a run trains and is evaluated with (a run config's data.partners, a plan entry's partners).
+PARTNERS: tuple[str, ...] = ("recorded", "strangers")
 # Parameter-free baselines (kinpred.training.run.baseline_run).
 BASELINES: tuple[str, ...] = ("zero_vel", "const_vel")
 # URDF joint limits (kinpred.skeleton.limits): AAOS ranges of motion, or +-pi.

@@ -166,7 +166,7 @@ def test_plan_errors_name_the_file_and_the_problem(tmp_path):
         run.format("a", 2) + run.format("b", 3) + 'run = "../b"\n': "entries[1].run must be a name",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\nrun = "z"\n': "only for a run config",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\npartners = "strangers"\n': "entries[0].partners must be",
-        run.format("a", 2) + 'partners = "nobody"\n': "entries[0].partners must be recorded or strangers",
+        run.format("a", 2) + 'partners = "nobody"\n': "entries[0].partners must be one of recorded, strangers",
         run.format("a", 2) + run.format("b", 2) + 'partners = "strangers"\n': "other partners",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", 1]\n': "entries[0].compare must be",
         '[[entries]]\nname = "a"\nbaseline = "zero_vel"\ncompare = ["a", "b"]\n': "compares with unknown entry 'b'",

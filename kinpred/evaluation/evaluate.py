@@ -180,9 +180,8 @@ def evaluate(run, windows, samples: int = 1, aggregate: str = "mean", steps: int
     without touching the caller's random state; ablate "network": the learned network's contribution zeroed
     (any linear or skip path is left; a model without one predicts the held last observed pose), "partner": every
     partner a stranger (:meth:`kinpred.data.WindowSet.with_stranger_partners`), what the partner tells taken away
-    at test time. The N
-    samples also give best_of_n_mm (an oracle), apd_mm and energy_score_mm (kinpred.evaluation.probabilistic).
-    A run trained with ``data.partners = "strangers"`` is evaluated with stranger partners as it was trained.
+    at test time; a run trained with ``data.partners = "strangers"`` is evaluated with strangers as it was trained.
+    The N samples also give best_of_n_mm (an oracle), apd_mm and energy_score_mm (kinpred.evaluation.probabilistic).
     """
     from kinpred.training.run import partnered_windows
 

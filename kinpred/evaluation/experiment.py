@@ -50,7 +50,7 @@ from pathlib import Path
 
 import torch
 
-from kinpred.choices import EVALUATION_SPLITS, SAMPLER_NAMES
+from kinpred.choices import EVALUATION_SPLITS, PARTNERS, SAMPLER_NAMES
 from kinpred.devices import resolve_device
 from kinpred.errors import KinpredError
 from kinpred.evaluation.evaluate import AGGREGATES, evaluate
@@ -154,8 +154,8 @@ def _entry(table: dict, defaults: dict, where: str, path: Path) -> PlanEntry:
         raise KinpredError(f"{where}: samples and steps must be at least 1", path=path)
     if "epochs" in values and ("baseline" in values or range_violation("train", "epochs", values["epochs"])):
         raise KinpredError(f"{where}.epochs must be at least 1, and only for a run config", path=path)
-    if "partners" in values and ("baseline" in values or values["partners"] not in ("recorded", "strangers")):
-        raise KinpredError(f"{where}.partners must be recorded or strangers, and only for a run config, "
+    if "partners" in values and ("baseline" in values or values["partners"] not in PARTNERS):
+        raise KinpredError(f"{where}.partners must be one of {', '.join(PARTNERS)}, and only for a run config, "
                            f"got {values['partners']!r}", path=path)
     if "run" in values and ("baseline" in values or not values["run"].replace("_", "").replace("-", "").isalnum()):
         raise KinpredError(f"{where}.run must be a name of letters, digits, '_' and '-', and only for a run config, "
