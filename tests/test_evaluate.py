@@ -284,3 +284,7 @@ def test_a_run_trained_with_stranger_partners_is_evaluated_with_them_and_ablate_
     # --ablate partner: the same strangers at test time, for a run trained with the recorded partners
     ablated = evaluate(zero_vel, windows, split="test", progress=False, ablate="partner")
     assert ablated["relative_pelvis_mm"] == moved["relative_pelvis_mm"] and ablated["ablate"] == "partner"
+    # over every window the strangers are the split's receivers again, each moved rigidly: Zero-Vel's pelvis-aligned
+    # error is the same on average, the caregiver's the same window by window
+    assert ablated["mpjpe_mm"]["CG"] == recorded["mpjpe_mm"]["CG"]
+    assert ablated["mpjpe_mm"]["CR"]["avg"] == pytest.approx(recorded["mpjpe_mm"]["CR"]["avg"], rel=1e-5)
