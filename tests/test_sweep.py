@@ -111,12 +111,15 @@ def test_the_interaction_plan_loads():
     plan = load_plan(Path(__file__).parent.parent / "configs" / "experiments" / "interaction.toml")
     assert plan.sweep["couplings"] == [0.0, 1.0, 2.0]
     assert {entry.name: entry.compare for entry in plan.entries} == {
-        "TCD": (), "IDD": ("TCD", "IDD, strangers"), "IDD, strangers": (), "IDD, 5 epochs": ("TCD",),
-        "IDD, 4 epochs": (), "IDD delayed": ("IDD", "IDD, 4 epochs")}
+        "TCD": (), "IDD": ("TCD", "IDD, strangers", "IDD, strangers, 2x width"), "IDD, strangers": (),
+        "IDD, strangers, 2x width": (), "IDD, 5 epochs": ("TCD",), "IDD, 4 epochs": (),
+        "IDD delayed": ("IDD", "IDD, 4 epochs")}
     assert {entry.run_key: (entry.epochs, entry.partners) for entry in plan.entries} == {
         "tcd": (None, None), "idd_position": (None, None), "idd_position_strangers": (None, "strangers"),
-        "idd_position_5_epochs": (5, None), "idd_position_4_epochs": (4, None), "idd_delayed": (None, None)}
+        "idd_strangers_wide": (None, None), "idd_position_5_epochs": (5, None), "idd_position_4_epochs": (4, None),
+        "idd_delayed": (None, None)}
     # one plot panel per pair of compared configs: IDD against TCD at two budgets, IDD against itself with
-    # strangers for partners, delayed IDD against IDD at two budgets
+    # strangers for partners, against that at twice the width, delayed IDD against IDD at two budgets
     assert ratio_panels(plan) == [["IDD / TCD", "IDD, 5 epochs / TCD"], ["IDD / IDD, strangers"],
+                                  ["IDD / IDD, strangers, 2x width"],
                                   ["IDD delayed / IDD", "IDD delayed / IDD, 4 epochs"]]
