@@ -253,8 +253,8 @@ class WindowSet:
         placement = relative_placement(states[0], strangers[0], self.protocol.observed - 1)
         return (states[0], *(placement.apply(state) for state in strangers[1:]))
 
-    def _own_states(self, indices: torch.Tensor) -> tuple[AgentState, ...]:
-        """:meth:`get`'s states with every agent of the window itself."""
+    def _own_states(self, indices: torch.Tensor, agents: int | None = None) -> tuple[AgentState, ...]:
+        """:meth:`get`'s states with every agent of the window itself (only the first ``agents``, if given)."""
         take, frames, shape = self._frames(indices)
 
         def gather(stacked: torch.Tensor) -> torch.Tensor:  # index_select: about 2x faster than [frames]
@@ -262,7 +262,7 @@ class WindowSet:
 
         return tuple(AgentState(gather(agent.positions), gather(agent.root_translation),
                                 gather(agent.local_rotations), agent.offsets.index_select(0, take))
-                     for agent in self.agents)
+                     for agent in self.agents[:agents])
 
     def recorded(self, indices: torch.Tensor) -> tuple[torch.Tensor, ...] | None:
         """Windows ``indices`` (B,) -> each agent's recorded positions (B, T, J, 3), for datasets of position
@@ -279,7 +279,8 @@ class WindowSet:
         if not self.stranger_partners:
             return positions(indices)
         others = self.stranger_windows(indices)
-        move = relative_placement(self._own_states(indices)[0], self._own_states(others)[0],
+        # only the first agents are gathered: the placement reads them alone
+        move = relative_placement(self._own_states(indices, 1)[0], self._own_states(others, 1)[0],
                                   self.protocol.observed - 1)
         per_joint = RigidTransform(move.rotation[:, None, None], move.translation[:, None, None])
         return (positions(indices)[0], *(per_joint.apply_points(p) for p in positions(others)[1:]))
