@@ -4,6 +4,7 @@ with a ``[sweep]`` table generates its own data at each coupling (kinpred.evalua
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from kinpred.cli.options import add_device_option, add_threads_option
@@ -15,6 +16,8 @@ def register(subparsers) -> None:
     parser.add_argument("--data", type=Path, help="an indexed dataset directory (any dataset); not for a [sweep] plan")
     parser.add_argument("--out", type=Path, required=True,
                         help="output directory: runs/, results.json, plots/, report.md")
+    parser.add_argument("--training-seeds", type=int, nargs="+", metavar="SEED",
+                        help="train every run once per seed and report their mean (beats the plan's training_seeds)")
     add_device_option(parser)
     add_threads_option(parser)
     parser.set_defaults(func=run)
@@ -23,11 +26,13 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from kinpred.devices import resolve_device, set_torch_threads
     from kinpred.errors import KinpredError
-    from kinpred.evaluation.experiment import load_plan, run_experiment
+    from kinpred.evaluation.experiment import checked_training_seeds, load_plan, run_experiment
 
     set_torch_threads(args.threads)
     device = str(resolve_device(args.device))
     plan = load_plan(args.plan)
+    if args.training_seeds is not None:
+        plan = replace(plan, training_seeds=checked_training_seeds(args.training_seeds, where="--training-seeds"))
     if plan.sweep:
         from kinpred.evaluation.sweep import run_sweep
 

@@ -13,6 +13,7 @@ A plan is a TOML file::
     max_train_windows = 4000  # optional: overrides every run config's data.max_train_windows
     max_val_windows = 64      # optional: overrides every run config's data.max_val_windows
     animate = "IDD 6D + FK"   # optional: the entry whose prediction the GIF shows
+    training_seeds = [0, 1, 2] # optional: train every run once per seed (its config's seed replaced)
 
     [protocol]                # the evaluation windows (kinpred.data.Protocol fields; defaults: the paper's)
     stride = 3
@@ -38,6 +39,11 @@ A plan is a TOML file::
 Entries of one run (one ``run`` name, by default the config's stem) share it, trained once into
 ``<out>/runs/<run>``; they must name the same config and agree on ``epochs`` and ``partners``. So a config trained at
 two budgets needs a ``run`` name for one of them.
+
+With ``training_seeds`` each run is trained once per seed, into ``<out>/runs/<run>-seed<k>``, and each of its entries
+evaluated on each (the same windows and sampling noise): the entry's row holds the mean over the seeds of every figure
+(:func:`mean_over_seeds`) and, under ``seeds``, each seed's own row. A training seed moves a model's figures about as
+much as many a change does, so a comparison read on one seed can be chance.
 """
 
 from __future__ import annotations
@@ -99,6 +105,7 @@ class Plan:
     max_train_windows: int | None = None
     max_val_windows: int | None = None
     animate: str | None = None
+    training_seeds: tuple[int, ...] = ()
     protocol: dict = dataclasses.field(default_factory=dict)
     sweep: dict = dataclasses.field(default_factory=dict)
     path: Path | None = None
@@ -109,8 +116,8 @@ _ENTRY_TYPES = {"name": str, "config": str, "baseline": str, "split": str, "dela
                 "partners": str, "run": str}
 _PLAN_TYPES = {"name": str, "description": str, "seed": int, "max_eval_windows": int, "batch_size": int,
                "epochs": int, "mirror": (int, float), "weight_decay": (int, float), "max_train_windows": int,
-               "max_val_windows": int, "animate": str, "protocol": dict, "defaults": dict, "sweep": dict,
-               "entries": list}
+               "max_val_windows": int, "animate": str, "training_seeds": list, "protocol": dict, "defaults": dict,
+               "sweep": dict, "entries": list}
 _PROTOCOL_TYPES = {"source_fps": (int, float), "fps": (int, float), "observed": int, "future": int, "stride": int}
 
 
@@ -203,6 +210,8 @@ def load_plan(path: str | Path) -> Plan:
     if document.get("animate") is not None and document["animate"] not in names:
         raise KinpredError(f"animate names unknown entry {document['animate']!r}", path=path)
     _check_overrides(document, path)
+    if "training_seeds" in document:
+        document["training_seeds"] = checked_training_seeds(document["training_seeds"], path)
     if "name" not in document:
         document["name"] = path.stem
     return Plan(entries=entries, protocol=protocol, path=path, **document)
@@ -222,6 +231,14 @@ def _check_overrides(document: dict, path: Path) -> None:
                                f"got {document[key]!r}", path=path)
         if _PLAN_TYPES[key] == (int, float):
             document[key] = float(document[key])
+
+
+def checked_training_seeds(seeds, path: Path | None = None, where: str = "plan.training_seeds") -> tuple[int, ...]:
+    """``seeds`` as a tuple, or KinpredError (naming ``where``) unless a non-empty list of distinct integers >= 0."""
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds) \
+            or len(set(seeds)) != len(seeds):
+        raise KinpredError(f"{where} must be a non-empty list of distinct integers >= 0, got {seeds!r}", path=path)
+    return tuple(seeds)
 
 
 def evaluation_protocol(plan: Plan):
@@ -245,9 +262,9 @@ def plan_overrides(plan: Plan) -> dict[str, dict]:
     return overrides
 
 
-def entry_config(entry: PlanEntry, plan: Plan):
+def entry_config(entry: PlanEntry, plan: Plan, seed: int | None = None):
     """The entry's RunConfig with the plan's overrides (:func:`plan_overrides`) applied, then the entry's
-    epochs and partners."""
+    epochs and partners, and the training ``seed`` (None: the config's)."""
     from kinpred.training.config import load_config
 
     config = load_config(entry.config)
@@ -258,7 +275,7 @@ def entry_config(entry: PlanEntry, plan: Plan):
         overrides.setdefault("data", {})["partners"] = entry.partners
     for section, values in overrides.items():
         config = dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **values)})
-    return config
+    return config if seed is None else dataclasses.replace(config, seed=seed)
 
 
 def _is_finished(run_dir: Path, config) -> bool:
@@ -274,10 +291,16 @@ def _is_finished(run_dir: Path, config) -> bool:
     return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
 
 
+def run_directory(entry: PlanEntry, runs_dir: Path, seed: int | None = None) -> Path:
+    """Where the entry's run trains: ``<runs>/<run>``, or ``<runs>/<run>-seed<k>`` for training seed k."""
+    return runs_dir / (entry.run_key if seed is None else f"{entry.run_key}-seed{seed}")
+
+
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool,
-               windows=None):
+               windows=None, seed: int | None = None):
     """The entry's :class:`kinpred.training.Run`: a baseline (on the tree and roles of ``windows``, the
-    entry's evaluation WindowSet), a finished run reused, or one trained now.
+    entry's evaluation WindowSet), a finished run reused, or one trained now (with training ``seed``: None, the
+    config's).
 
     An unfinished run of the same config is resumed; a run directory holding a different config is an
     error (kinpred never overwrites a run).
@@ -288,13 +311,13 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
     protocol = evaluation_protocol(plan)
     if entry.baseline is not None:
         return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device), windows.roles)
-    config = entry_config(entry, plan)
+    config = entry_config(entry, plan, seed)
     data = config.data
     if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
         raise KinpredError(f"run {config.name} uses {data.observed}+{data.future} frames at {data.fps:g} fps "
                            f"but the plan evaluates {protocol.observed}+{protocol.future} at {protocol.fps:g}",
                            path=entry.config)
-    run_dir = runs_dir / entry.run_key
+    run_dir = run_directory(entry, runs_dir, seed)
     if not _is_finished(run_dir, config):
         train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
               progress=progress)
@@ -334,15 +357,17 @@ class PlanResults:
 
 def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
              progress: bool = True) -> PlanResults:
-    """Train or reuse every run of ``plan``, evaluate every entry, write ``<out>/results.json``."""
+    """Train or reuse every run of ``plan`` (once per training seed), evaluate every entry, write
+    ``<out>/results.json``."""
     from kinpred.data import load_windows
+    from kinpred.evaluation.seeds import mean_over_seeds
     from kinpred.training.trainer import training_budget
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     protocol = evaluation_protocol(plan)
     runs: dict[str, object] = {}
-    by_key: dict[str, object] = {}
+    by_key: dict[tuple, object] = {}
     windows: dict[str, object] = {}
     rows = []
     for entry in plan.entries:
@@ -350,20 +375,29 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
             windows[entry.split] = load_windows(data_dir, EVALUATION_SPLITS[entry.split], protocol,
                                                 progress=progress)
         split_windows = windows[entry.split]
-        if entry.run_key not in by_key:
-            by_key[entry.run_key] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress,
-                                               split_windows)
-        runs[entry.name] = run = by_key[entry.run_key]
-        if tuple(run.roles) != tuple(split_windows.roles):
-            raise KinpredError(f"entry {entry.name}: run {run.name} predicts the agents {', '.join(run.roles)}; "
-                               f"the dataset has {', '.join(split_windows.roles)}", path=data_dir)
         indices = evaluation_indices(len(split_windows), plan.max_eval_windows, plan.seed)
-        row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
-                       delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
-                       indices=indices, seed=plan.seed, sampler=entry.sampler)
-        budget = None if entry.baseline is not None else training_budget(out_dir / "runs" / entry.run_key)
+        seeds = plan.training_seeds if entry.baseline is None and plan.training_seeds else (None,)
+        seeded_rows = []
+        for seed in seeds:
+            if (entry.run_key, seed) not in by_key:
+                by_key[entry.run_key, seed] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress,
+                                                         split_windows, seed)
+            run = by_key[entry.run_key, seed]
+            runs.setdefault(entry.name, run)   # the first seed's: the example window's
+            if tuple(run.roles) != tuple(split_windows.roles):
+                raise KinpredError(f"entry {entry.name}: run {run.name} predicts the agents {', '.join(run.roles)}; "
+                                   f"the dataset has {', '.join(split_windows.roles)}", path=data_dir)
+            row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
+                           delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
+                           indices=indices, seed=plan.seed, sampler=entry.sampler)
+            budget = None if entry.baseline is not None else \
+                training_budget(run_directory(entry, out_dir / "runs", seed))
+            seeded_rows.append({"training": budget, **row})
+        row = seeded_rows[0] if seeds == (None,) else {
+            **mean_over_seeds(seeded_rows), "training_seeds": list(seeds),
+            "seeds": [{"training_seed": seed, **seeded} for seed, seeded in zip(seeds, seeded_rows)]}
         rows.append({"name": entry.name, "paper": entry.paper, "compare": list(entry.compare),
-                     "baseline": entry.baseline is not None, "training": budget,
+                     "baseline": entry.baseline is not None,
                      "config": None if entry.config is None else str(entry.config), **row})
         write_results(out_dir / RESULTS_NAME, rows)
     return PlanResults(rows, runs, windows, data_source(data_dir))
@@ -500,6 +534,9 @@ def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device
                  for key, value in values.items()]
     if overrides:
         facts.insert(1, f"The plan sets for every run config: {', '.join(overrides)}.")
+    if plan.training_seeds:
+        facts.insert(1, "Every learned row is the mean over runs trained with the seeds "
+                     f"{', '.join(str(seed) for seed in plan.training_seeds)} (*Training seeds*, below).")
     return write_report(out_dir / "report.md", results.rows, f"kinpred experiment: {plan.name}",
                         description=plan.description, facts=facts, source=results.source,
                         images={caption: str(path.relative_to(out_dir)) for caption, path in images.items()})

@@ -17,6 +17,7 @@ from kinpred.evaluation import paper
 from kinpred.evaluation.metrics import HORIZONS_MS
 from kinpred.evaluation.plausibility import CONTACT_HEIGHT_M
 from kinpred.evaluation.plots import row_label, row_roles
+from kinpred.evaluation.seeds import mean_and_spread, mpjpe_ratios, seed_rows, training_seeds
 from kinpred.representations import representation_label
 
 ANGLE_REPRESENTATIONS = ("rotmat", "rot6d", "quat")
@@ -324,6 +325,33 @@ def _training(row: dict) -> list[str]:
     return [str(budget["updates"]), "–" if budget["seconds"] is None else f"{budget['seconds']:.0f}"]
 
 
+def _seeds_section(rows: Sequence[dict]) -> str:
+    """Per row trained with several seeds, each seed's average MPJPE per agent and their mean ± standard deviation;
+    the same for the ratio of each row over each it is compared with, seed by seed."""
+    seeded = [row for row in rows if "seeds" in row]
+    if not seeded:
+        return ""
+    seeds = training_seeds(seeded[0])
+    by_name = {row["name"]: row for row in rows}
+    header = ["model", "agent"] + [f"seed {seed}" for seed in seeds] + ["mean ± sd"]
+    lines = [[row_label(row), agent] + _seed_cells([r["mpjpe_mm"][agent]["avg"] for r in seed_rows(row)], 2)
+             for row in seeded for agent in row_roles(row)]
+    ratio_lines = [[f"{row_label(row)} / {name}", agent] + _seed_cells(mpjpe_ratios(row, by_name[name], agent), 3)
+                   for row in seeded for name in row["compare"] for agent in row_roles(row)]
+    return ("## Training seeds\n\nEvery learned row above is the mean over runs trained with the seeds "
+            f"{', '.join(str(seed) for seed in seeds)} (the same windows and sampling noise). Average MPJPE (mm) "
+            "per seed:\n\n" + markdown_table(header, lines)
+            + ("" if not ratio_lines else "\n\nRatios of average MPJPE, each seed's run over the compared run of "
+               "the same seed (a baseline: itself):\n\n" + markdown_table(["ratio"] + header[1:], ratio_lines)))
+
+
+def _seed_cells(values: Sequence[float], digits: int) -> list[str]:
+    """Each value, then their mean ± standard deviation (the mean alone for one value)."""
+    mean, spread = mean_and_spread(values)
+    return [f"{v:.{digits}f}" for v in values] + [f"{mean:.{digits}f}" + ("" if spread is None else
+                                                                        f" ± {spread:.{digits}f}")]
+
+
 def _settings_table(rows: Sequence[dict]) -> str:
     header = ["row", "model (run)", "representation", "split", "windows", "samples", "aggregate", "sampler",
               "delayed", "training updates", "training s"]
@@ -332,7 +360,8 @@ def _settings_table(rows: Sequence[dict]) -> str:
               "–" if row["steps"] is None else _sampling(row), "yes" if row.get("delayed") else "no"]
              + _training(row) for row in rows]
     return ("## Settings of each row\n\nTraining: the run's optimizer updates and the wall-clock seconds of its "
-            "training epochs (validation and checkpoints excluded) on this machine.\n\n"
+            "training epochs (validation and checkpoints excluded) on this machine"
+            + (", the mean over its training seeds" if any("seeds" in row for row in rows) else "") + ".\n\n"
             + markdown_table(header, lines))
 
 
@@ -377,6 +406,7 @@ def render_report(rows: Sequence[dict], title: str, description: str = "", image
     if images:
         parts.append(f"## Plots ({source.note})\n\n" + "\n\n".join(
             f"**{caption}**\n\n![{caption}]({path})" for caption, path in images.items()))
+    parts.append(_seeds_section(rows))
     parts.append(_settings_table(rows))
     parts.extend(extra_sections)
     return "\n\n".join(part for part in parts if part) + "\n"

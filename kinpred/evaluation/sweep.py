@@ -19,6 +19,7 @@ compared models (:func:`ratio_panels`).
 from __future__ import annotations
 
 import json
+import statistics
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -27,6 +28,7 @@ from kinpred.errors import KinpredError
 from kinpred.evaluation.experiment import Plan, run_plan
 from kinpred.evaluation.plots import row_roles
 from kinpred.evaluation.report import DataSource, markdown_table
+from kinpred.evaluation.seeds import mean_and_spread, mpjpe_ratios
 
 SWEEP_TYPES = {"preset": str, "couplings": list, "data_seed": int}
 SWEEP_NAME = "sweep.json"
@@ -56,16 +58,18 @@ def ratio_name(entry: str, compared: str) -> str:
     return f"{entry} / {compared}"
 
 
-def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
-    """{"<entry> / <compared entry>": {agent: ratio}} of average MPJPE per agent (the rows' roles), for each
-    row and each entry it is compared with."""
+def seed_ratios(rows: Sequence[dict]) -> dict[str, dict[str, list[float]]]:
+    """{"<entry> / <compared entry>": {agent: [ratio per training seed]}} of average MPJPE per agent (the rows'
+    roles), for each row and each entry it is compared with (:func:`kinpred.evaluation.seeds.mpjpe_ratios`)."""
     by_name = {row["name"]: row for row in rows}
-    out = {}
-    for row in rows:
-        for reference in (by_name[name] for name in row["compare"]):
-            out[ratio_name(row["name"], reference["name"])] = {
-                agent: row["mpjpe_mm"][agent]["avg"] / reference["mpjpe_mm"][agent]["avg"] for agent in row_roles(row)}
-    return out
+    return {ratio_name(row["name"], name): {agent: mpjpe_ratios(row, by_name[name], agent) for agent in row_roles(row)}
+            for row in rows for name in row["compare"]}
+
+
+def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
+    """:func:`seed_ratios` averaged over the training seeds (one run: its ratio)."""
+    return {name: {agent: statistics.fmean(values) for agent, values in by_agent.items()}
+            for name, by_agent in seed_ratios(rows).items()}
 
 
 def ratio_panels(plan: Plan) -> list[list[str]]:
@@ -84,7 +88,8 @@ def ratio_panels(plan: Plan) -> list[list[str]]:
 def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True) -> dict:
     """Generate, train, evaluate and probe at every coupling of ``plan.sweep``; write SWEEP_NAME and
     ``report.md`` under ``out_dir``; return what SWEEP_NAME holds: {"plan", "preset", "panels" (:func:`ratio_panels`),
-    "points": [{coupling, ratios, probe, probe_mm}]}."""
+    "points": [{coupling, ratios, probe, probe_mm}]}; with training seeds, ``ratios`` are the means over the seeds
+    and each point also holds ``training_seeds`` and ``seed_ratios`` (:func:`seed_ratios`)."""
     from kinpred.data.synth.dataset import claim_dataset
     from kinpred.data.synth.probe import gains, partner_information
 
@@ -99,8 +104,10 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
                                  coupling, progress, runs=point_dir / "runs")
         results = run_plan(replace(plan, sweep={}), data_dir, point_dir, device, progress)
         errors = partner_information(data_dir)
-        points.append({"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors),
-                       "probe_mm": errors})
+        point = {"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors), "probe_mm": errors}
+        if plan.training_seeds:
+            point.update(training_seeds=list(plan.training_seeds), seed_ratios=seed_ratios(results.rows))
+        points.append(point)
     summary = {"plan": plan.name, "preset": plan.sweep["preset"], "panels": ratio_panels(plan), "points": points}
     (out_dir / SWEEP_NAME).write_text(json.dumps(summary, indent=1) + "\n")
     image = plot_sweep(points, summary["panels"], out_dir / "interaction_vs_coupling.png")
@@ -109,15 +116,30 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
 
 
 def sweep_table(points: Sequence[dict]) -> str:
-    """Markdown: per coupling, each ratio and the probe's partner and delayed gains, per agent."""
+    """Markdown: per coupling, each ratio (with training seeds: their mean ± standard deviation) and the probe's
+    partner and delayed gains, per agent."""
     names = list(points[0]["ratios"])
     agents = _agents(points)
     header = (["coupling"] + [f"{name} {agent}" for name in names for agent in agents]
               + [f"probe {kind} gain {agent}" for kind in ("partner", "delayed") for agent in agents])
-    lines = [[f"{point['coupling']:g}"] + [f"{point['ratios'][name][agent]:.3f}" for name in names for agent in agents]
+    lines = [[f"{point['coupling']:g}"] + [_ratio_cell(point, name, agent) for name in names for agent in agents]
              + [f"{point['probe'][agent][kind]:+.1%}" for kind in ("partner", "delayed") for agent in agents]
              for point in points]
     return markdown_table(header, lines)
+
+
+def _ratio_cell(point: dict, name: str, agent: str) -> str:
+    if "seed_ratios" not in point:
+        return f"{point['ratios'][name][agent]:.3f}"
+    mean, spread = mean_and_spread(point["seed_ratios"][name][agent])
+    return f"{mean:.3f}" + ("" if spread is None else f" ± {spread:.3f}")
+
+
+def _spreads(points: Sequence[dict], name: str, agent: str) -> list[float] | None:
+    """The standard deviation over the training seeds of a ratio at each point; None without seeds."""
+    if "seed_ratios" not in points[0] or len(points[0]["training_seeds"]) < 2:
+        return None
+    return [mean_and_spread(point["seed_ratios"][name][agent])[1] for point in points]
 
 
 def _agents(points: Sequence[dict]) -> list[str]:
@@ -127,7 +149,8 @@ def _agents(points: Sequence[dict]) -> list[str]:
 
 def plot_sweep(points: Sequence[dict], panels: Sequence[Sequence[str]], path: str | Path) -> Path:
     """PNG against the coupling: one panel per group of MPJPE ratios (``panels``: ratio names, as
-    :func:`ratio_panels`), a line per ratio and agent, and the probe's gains per agent in the last panel."""
+    :func:`ratio_panels`), a line per ratio and agent (with training seeds: their mean, bars ± their standard
+    deviation), and the probe's gains per agent in the last panel."""
     from matplotlib.figure import Figure
 
     from kinpred.evaluation.plots import agent_color, save_figure
@@ -139,8 +162,9 @@ def plot_sweep(points: Sequence[dict], panels: Sequence[Sequence[str]], path: st
     for ax, names in zip(axes, panels):
         for k, name in enumerate(names):
             for n, agent in enumerate(agents):
-                ax.plot(couplings, [p["ratios"][name][agent] for p in points], marker="o", color=agent_color(n),
-                        linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name}, {agent}")
+                ax.errorbar(couplings, [p["ratios"][name][agent] for p in points], yerr=_spreads(points, name, agent),
+                            marker="o", capsize=3, color=agent_color(n), linestyle=("-", "--", ":", "-.")[k % 4],
+                            label=f"{name}, {agent}")
         ax.axhline(1.0, color="0.6", linewidth=0.8)
         ax.set(xlabel="coupling C", ylabel="average MPJPE ratio", title=names[0])
     for ax in axes[1:len(panels)]:
@@ -165,7 +189,15 @@ def render_sweep(summary: dict, image: str, description: str = "") -> str:
         f"# kinpred interaction experiment: {summary['plan']}", description,
         f"**Data.** The `{summary['preset']}` preset of `kinpred synth` generated at each coupling C "
         "(synthetic stand-in data, not HHI-Assist). Ratios: average MPJPE (pelvis-aligned, test split) of an "
-        "entry over the entry it is compared with (below 1: better). Probe gains: the generator's linear "
-        "probe (kinpred.data.synth.probe), the error reduction from adding the partner's past, and from "
-        "seeing the partner 0.5 s longer.",
+        "entry over the entry it is compared with (below 1: better)" + _seeds_note(summary["points"][0])
+        + ". Probe gains: the generator's linear probe (kinpred.data.synth.probe), the error reduction from "
+        "adding the partner's past, and from seeing the partner 0.5 s longer.",
         sweep_table(summary["points"]), f"![interaction against coupling]({image})"] if part) + "\n"
+
+
+def _seeds_note(point: dict) -> str:
+    if "training_seeds" not in point:
+        return ""
+    return (f"; every run trained with the seeds {', '.join(str(k) for k in point['training_seeds'])}, each ratio "
+            "the mean of the seeds' (each seed's run over the compared run of the same seed) ± their standard "
+            "deviation")
