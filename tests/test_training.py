@@ -235,10 +235,19 @@ def test_train_and_predict_through_the_cli(tiny_dataset, tmp_path, capsys):
         lengths = link_lengths(positions, recorded.skeleton.parents)
         expected = torch.from_numpy(recorded.skeleton.link_lengths())
         assert torch.allclose(lengths, expected.expand_as(lengths), atol=1e-5)
-    capsys.readouterr()
+    assert "stranger" not in capsys.readouterr().err
     assert main(["predict", "--run", str(run), "--cg", str(cg_file), "--cr", str(cr_file), "--at", "0.5",
                  "--out", str(out)]) == 2
     assert "--at must be between 1 s" in capsys.readouterr().err
+    # the note is for runs trained with stranger partners only: it was not printed above
+    strangers_config, strangers = tmp_path / "strangers.toml", tmp_path / "strangers"
+    strangers_config.write_text(TINY_RUN.replace("[data]\n", '[data]\npartners = "strangers"\n'))
+    assert main(["train", "--config", str(strangers_config), "--data", str(tiny_dataset), "--out", str(strangers),
+                 "--device", "cpu", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["predict", "--run", str(strangers), "--cg", str(cg_file), "--cr", str(cr_file), "--at", "2.0",
+                 "--out", str(tmp_path / "strangers_prediction")]) == 0
+    assert "note: run tiny_rot6d was trained with stranger partners" in capsys.readouterr().err
 
 
 def test_baseline_runs_hold_and_extrapolate_world_positions():

@@ -83,7 +83,7 @@ def _export_prediction(args) -> int:
     from kinpred.devices import resolve_device
     from kinpred.export.take import export_take_prediction, find_take
     from kinpred.training import baseline_run, load_run
-    from kinpred.training.run import BASELINES
+    from kinpred.training.run import BASELINES, recorded_partner_note
 
     config = _export_config(args)
     device = resolve_device(args.device)
@@ -96,6 +96,9 @@ def _export_prediction(args) -> int:
         predictor = baseline_run(args.run, parents=parents, device=device, roles=description.roles)
     else:
         predictor = load_run(args.run, device)
+        note = recorded_partner_note(predictor)
+        if note:
+            print(f"kinpred export: note: {note}", file=sys.stderr)
     return _report(export_take_prediction(predictor, args.data, take, args.out, args.at, config), args)
 
 

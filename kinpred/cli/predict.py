@@ -13,6 +13,7 @@ observed pose), and the JSON says so, with the fit's residual.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -120,12 +121,16 @@ def run(args) -> int:
     from kinpred.skeleton.bvh import write_bvh
     from kinpred.skeleton.skeleton import Motion
     from kinpred.training import load_run
+    from kinpred.training.run import recorded_partner_note
     from kinpred.devices import resolve_device
 
     for value, name in ((args.steps, "--steps"), (args.samples, "--samples")):
         if value is not None and value < 1:
             raise KinpredError(f"{name} must be at least 1, got {value}")
     predictor = load_run(args.run, resolve_device(args.device))
+    note = recorded_partner_note(predictor)
+    if note:
+        print(f"kinpred predict: note: {note}", file=sys.stderr)
     description = description_from_state(predictor.dataset)
     if description.skeleton is not None:
         raise KinpredError("this run was trained on position files, which need their dataset's fit; predict a "

@@ -43,6 +43,16 @@ def partnered_windows(windows, config: RunConfig | None):
     return windows.with_stranger_partners()
 
 
+def recorded_partner_note(run) -> str | None:
+    """What a prediction of one take by ``run`` should tell its user when the run was trained with stranger partners
+    (``data.partners = "strangers"``, a diagnostic): it sees the take's recorded partner, unlike in training and
+    evaluation. None for any other run."""
+    if run.config is None or run.config.data.partners == "recorded":
+        return None
+    return (f"run {run.name} was trained with stranger partners (data.partners = \"strangers\", a diagnostic "
+            "without the partner's information); this prediction sees the take's recorded partner")
+
+
 def run_model(config: RunConfig, representation, observed: int, future: int, agents: int):
     """The untrained predictor of ``config`` for windows of observed + future frames of ``agents`` agents: one
     model, or one per target agent (``data.delayed_networks = "per_agent"``)."""
