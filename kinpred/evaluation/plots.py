@@ -40,8 +40,9 @@ def row_roles(row: dict) -> list[str]:
 
 
 def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str) -> Path:
-    """PNG: MPJPE (mm) per future frame for each row, one panel per agent, the paper's horizons marked;
-    ``note`` says what data the figures were measured on."""
+    """PNG: MPJPE (mm) per future frame for each row, one panel per agent, the paper's horizons marked (a row
+    trained with several seeds: their mean, the seeds' range shaded); ``note`` says what data the figures were
+    measured on."""
     agents = row_roles(rows[0])
     figure = Figure(figsize=(5.5 * len(agents), 4.2), layout="constrained")
     axes = np.atleast_1d(figure.subplots(1, len(agents), sharey=True))
@@ -49,8 +50,12 @@ def plot_mpjpe_vs_horizon(rows: Sequence[dict], path: str | Path, note: str) -> 
         for row in rows:
             per_frame = row["mpjpe_per_frame_mm"][agent]
             times = 1000.0 * np.arange(1, len(per_frame) + 1) / row["fps"]
-            ax.plot(times, per_frame, marker=".", label=row_label(row),
-                    linestyle=":" if row.get("baseline") else "-")
+            line, = ax.plot(times, per_frame, marker=".", label=row_label(row),
+                            linestyle=":" if row.get("baseline") else "-")
+            if "seeds" in row:   # trained with several seeds: the mean, and the range of the seeds shaded
+                seeds = np.array([seeded["mpjpe_per_frame_mm"][agent] for seeded in row["seeds"]])
+                ax.fill_between(times, seeds.min(axis=0), seeds.max(axis=0), color=line.get_color(), alpha=0.2,
+                                linewidth=0)
         for ms in HORIZONS_MS:
             ax.axvline(ms, color="0.85", linewidth=0.8, zorder=0)
         ax.set_title(f"{agent}")
