@@ -81,16 +81,22 @@ def test_training_seeds_must_be_distinct_integers(tmp_path):
         load_plan(plan)
 
 
-def test_an_experiment_trains_each_run_once_per_seed_and_reports_their_mean(tmp_path, capsys):
-    from kinpred.data import load_windows
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
     from kinpred.data.synth import generate_dataset
+
+    root = tmp_path_factory.mktemp("tiny")
+    generate_dataset(root, "tiny", progress=False)
+    return root
+
+
+def test_an_experiment_trains_each_run_once_per_seed_and_reports_their_mean(data, tmp_path, capsys):
+    from kinpred.data import load_windows
     from kinpred.evaluation.evaluate import evaluate
     from kinpred.evaluation.experiment import evaluation_indices
     from kinpred.training import load_run
     from kinpred.training.checkpoint import load_checkpoint
 
-    data = tmp_path / "data"
-    generate_dataset(data, "tiny", progress=False)
     (tmp_path / "idd.toml").write_text(TINY_IDD)
     (tmp_path / "plan.toml").write_text(PLAN)
     out = tmp_path / "out"
@@ -127,6 +133,22 @@ def test_an_experiment_trains_each_run_once_per_seed_and_reports_their_mean(tmp_
                 f"{statistics.fmean(per_seed):.3f} ± {statistics.stdev(per_seed):.3f} |")
         assert line in report
     assert "## Training seeds" in report and "the seeds 4, 7 (*Training seeds*" in report
+
+
+def test_training_seeds_reuse_the_run_a_plan_trained_without_them_for_the_configs_own_seed(data, tmp_path):
+    (tmp_path / "idd.toml").write_text(TINY_IDD)
+    (tmp_path / "plan.toml").write_text(PLAN)
+    out = tmp_path / "out"
+    command = ["experiment", "--plan", str(tmp_path / "plan.toml"), "--data", str(data), "--out", str(out),
+               "--device", "cpu"]
+    assert main(command) == 0
+    alone = json.loads((out / "results.json").read_text())[1]
+    stamp = (out / "runs" / "idd" / "checkpoint.pt").stat().st_mtime_ns
+    assert main(command + ["--training-seeds", "0", "5"]) == 0
+    assert not (out / "runs" / "idd-seed0").exists() and (out / "runs" / "idd-seed5" / "checkpoint.pt").is_file()
+    assert (out / "runs" / "idd" / "checkpoint.pt").stat().st_mtime_ns == stamp
+    seed_zero = json.loads((out / "results.json").read_text())[1]["seeds"][0]
+    assert seed_zero["training_seed"] == 0 and seed_zero["mpjpe_mm"] == alone["mpjpe_mm"]
 
 
 def _row(name, averages, compare=(), seeds=None):

@@ -291,16 +291,23 @@ def _is_finished(run_dir: Path, config) -> bool:
     return config_to_dict(saved) == config_to_dict(config) and int(state["epoch"]) >= config.train.epochs
 
 
-def run_directory(entry: PlanEntry, runs_dir: Path, seed: int | None = None) -> Path:
-    """Where the entry's run trains: ``<runs>/<run>``, or ``<runs>/<run>-seed<k>`` for training seed k."""
-    return runs_dir / (entry.run_key if seed is None else f"{entry.run_key}-seed{seed}")
+def run_directory(entry: PlanEntry, runs_dir: Path, seed: int | None = None, config=None) -> Path:
+    """Where the entry's run trains: ``<runs>/<run>``, or ``<runs>/<run>-seed<k>`` for training seed k, unless
+    that is unfinished and ``<runs>/<run>`` holds ``config`` finished (the plan run before without training seeds,
+    the config's seed k): that run is the seed's."""
+    if seed is None:
+        return runs_dir / entry.run_key
+    seeded = runs_dir / f"{entry.run_key}-seed{seed}"
+    if config is not None and not _is_finished(seeded, config) and _is_finished(runs_dir / entry.run_key, config):
+        return runs_dir / entry.run_key
+    return seeded
 
 
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool,
                windows=None, seed: int | None = None):
-    """The entry's :class:`kinpred.training.Run`: a baseline (on the tree and roles of ``windows``, the
-    entry's evaluation WindowSet), a finished run reused, or one trained now (with training ``seed``: None, the
-    config's).
+    """The entry's :class:`kinpred.training.Run` and its directory: a baseline (on the tree and roles of ``windows``,
+    the entry's evaluation WindowSet; no directory), a finished run reused, or one trained now (with training
+    ``seed``: None, the config's; :func:`run_directory`).
 
     An unfinished run of the same config is resumed; a run directory holding a different config is an
     error (kinpred never overwrites a run).
@@ -310,18 +317,19 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
 
     protocol = evaluation_protocol(plan)
     if entry.baseline is not None:
-        return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device), windows.roles)
+        return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device),
+                            windows.roles), None
     config = entry_config(entry, plan, seed)
     data = config.data
     if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
         raise KinpredError(f"run {config.name} uses {data.observed}+{data.future} frames at {data.fps:g} fps "
                            f"but the plan evaluates {protocol.observed}+{protocol.future} at {protocol.fps:g}",
                            path=entry.config)
-    run_dir = run_directory(entry, runs_dir, seed)
+    run_dir = run_directory(entry, runs_dir, seed, config)
     if not _is_finished(run_dir, config):
         train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
               progress=progress)
-    return load_run(run_dir, device=resolve_device(device))
+    return load_run(run_dir, device=resolve_device(device)), run_dir
 
 
 def evaluation_indices(count: int, limit: int | None, seed: int) -> torch.Tensor:
@@ -382,7 +390,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
             if (entry.run_key, seed) not in by_key:
                 by_key[entry.run_key, seed] = obtain_run(entry, plan, data_dir, out_dir / "runs", device, progress,
                                                          split_windows, seed)
-            run = by_key[entry.run_key, seed]
+            run, run_dir = by_key[entry.run_key, seed]
             runs.setdefault(entry.name, run)   # the first seed's: the example window's
             if tuple(run.roles) != tuple(split_windows.roles):
                 raise KinpredError(f"entry {entry.name}: run {run.name} predicts the agents {', '.join(run.roles)}; "
@@ -390,8 +398,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
             row = evaluate(run, split_windows, samples=entry.samples, aggregate=entry.aggregate, steps=entry.steps,
                            delayed=entry.delayed, batch_size=plan.batch_size, progress=progress, split=entry.split,
                            indices=indices, seed=plan.seed, sampler=entry.sampler)
-            budget = None if entry.baseline is not None else \
-                training_budget(run_directory(entry, out_dir / "runs", seed))
+            budget = None if run_dir is None else training_budget(run_dir)
             seeded_rows.append({"training": budget, **row})
         row = seeded_rows[0] if seeds == (None,) else {
             **mean_over_seeds(seeded_rows), "training_seeds": list(seeds),
