@@ -151,6 +151,27 @@ def test_training_seeds_reuse_the_run_a_plan_trained_without_them_for_the_config
     assert seed_zero["training_seed"] == 0 and seed_zero["mpjpe_mm"] == alone["mpjpe_mm"]
 
 
+def test_jobs_train_the_runs_in_parallel_processes_bit_for_bit_as_one_after_the_other(data, tmp_path, capsys):
+    from kinpred.training import load_run
+
+    (tmp_path / "idd.toml").write_text(TINY_IDD)
+    (tmp_path / "plan.toml").write_text(PLAN.replace("seed = 3\n", "seed = 3\ntraining_seeds = [0, 1]\n"))
+    command = ["experiment", "--plan", str(tmp_path / "plan.toml"), "--data", str(data), "--device", "cpu",
+               "--threads", "1"]
+    assert main(command + ["--out", str(tmp_path / "one")]) == 0
+    capsys.readouterr()
+    assert main(command + ["--out", str(tmp_path / "two"), "--jobs", "2"]) == 0
+    assert "training, 2 at a time" in capsys.readouterr().err   # the two seeds' runs, trained ahead at once
+    for seed in (0, 1):
+        models = [load_run(tmp_path / out / "runs" / f"idd-seed{seed}", device="cpu").model for out in ("one", "two")]
+        assert all(torch.equal(a, b) for a, b in zip(models[0].parameters(), models[1].parameters()))
+    rows = [json.loads((tmp_path / out / "results.json").read_text())[1] for out in ("one", "two")]
+    assert rows[0]["mpjpe_mm"] == rows[1]["mpjpe_mm"]
+    capsys.readouterr()
+    assert main(command + ["--out", str(tmp_path / "three"), "--jobs", "0"]) == 2
+    assert "--jobs must be at least 1" in capsys.readouterr().err
+
+
 def _row(name, averages, compare=(), seeds=None):
     """A results row with average MPJPE per agent; ``averages`` a list per seed for a row with training seeds."""
     mpjpe = lambda cg, cr: {"CG": {"avg": cg}, "CR": {"avg": cr}}  # noqa: E731

@@ -18,6 +18,8 @@ def register(subparsers) -> None:
                         help="output directory: runs/, results.json, plots/, report.md")
     parser.add_argument("--training-seeds", type=int, nargs="+", metavar="SEED",
                         help="train every run once per seed and report their mean (beats the plan's training_seeds)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="train this many runs at a time, each in its own process on one CPU thread (default 1)")
     add_device_option(parser)
     add_threads_option(parser)
     parser.set_defaults(func=run)
@@ -31,16 +33,18 @@ def run(args) -> int:
     set_torch_threads(args.threads)
     device = str(resolve_device(args.device))
     plan = load_plan(args.plan)
+    if args.jobs < 1:
+        raise KinpredError(f"--jobs must be at least 1, got {args.jobs}")
     if args.training_seeds is not None:
         plan = replace(plan, training_seeds=checked_training_seeds(args.training_seeds, where="--training-seeds"))
     if plan.sweep:
         from kinpred.evaluation.sweep import run_sweep
 
-        run_sweep(plan, args.out, device=device)
+        run_sweep(plan, args.out, device=device, jobs=args.jobs)
         print(f"report: {args.out / 'report.md'}")
         return 0
     if args.data is None:
         raise KinpredError("--data is required for a plan without [sweep]", path=args.plan)
-    report = run_experiment(plan, args.data, args.out, device=device)
+    report = run_experiment(plan, args.data, args.out, device=device, jobs=args.jobs)
     print(f"report: {report}")
     return 0

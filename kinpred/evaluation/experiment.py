@@ -303,6 +303,52 @@ def run_directory(entry: PlanEntry, runs_dir: Path, seed: int | None = None, con
     return seeded
 
 
+def checked_entry_config(entry: PlanEntry, plan: Plan, seed: int | None = None):
+    """:func:`entry_config`, or KinpredError (naming the config) where its windows are not the plan's."""
+    config, protocol = entry_config(entry, plan, seed), evaluation_protocol(plan)
+    data = config.data
+    if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
+        raise KinpredError(f"run {config.name} uses {data.observed}+{data.future} frames at {data.fps:g} fps "
+                           f"but the plan evaluates {protocol.observed}+{protocol.future} at {protocol.fps:g}",
+                           path=entry.config)
+    return config
+
+
+def train_ahead(plan: Plan, data_dir: Path, runs_dir: Path, jobs: int, progress: bool = True) -> None:
+    """Train every unfinished run of ``plan`` (each learned entry, each training seed) ``jobs`` at a time, each in a
+    process of its own on one CPU thread, so that :func:`run_plan` then finds them finished. The runs are those
+    the plan would train one after the other, bit for bit (one thread each)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm.auto import tqdm
+
+    pending = {}
+    for entry in plan.entries:
+        for seed in (plan.training_seeds or (None,)) if entry.baseline is None else ():
+            config = checked_entry_config(entry, plan, seed)
+            run_dir = run_directory(entry, runs_dir, seed, config)
+            if not _is_finished(run_dir, config):
+                pending.setdefault(run_dir, config)
+    if not pending:
+        return
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_train_on_one_thread, config, data_dir, run_dir) for run_dir, config in pending.items()]
+        for future in tqdm(as_completed(futures), total=len(futures), desc=f"training, {jobs} at a time",
+                           unit="run", disable=not progress):
+            future.result()
+
+
+def _train_on_one_thread(config, data_dir: Path, run_dir: Path) -> None:
+    import torch
+
+    from kinpred.training import train
+    from kinpred.training.checkpoint import CHECKPOINT_NAME
+
+    torch.set_num_threads(1)
+    train(config, data_dir, run_dir, device="cpu", resume=(run_dir / CHECKPOINT_NAME).is_file(), progress=False)
+
+
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool,
                windows=None, seed: int | None = None):
     """The entry's :class:`kinpred.training.Run` and its directory: a baseline (on the tree and roles of ``windows``,
@@ -319,12 +365,7 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
     if entry.baseline is not None:
         return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device),
                             windows.roles), None
-    config = entry_config(entry, plan, seed)
-    data = config.data
-    if (data.observed, data.future, data.fps) != (protocol.observed, protocol.future, protocol.fps):
-        raise KinpredError(f"run {config.name} uses {data.observed}+{data.future} frames at {data.fps:g} fps "
-                           f"but the plan evaluates {protocol.observed}+{protocol.future} at {protocol.fps:g}",
-                           path=entry.config)
+    config = checked_entry_config(entry, plan, seed)
     run_dir = run_directory(entry, runs_dir, seed, config)
     if not _is_finished(run_dir, config):
         train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
@@ -364,15 +405,19 @@ class PlanResults:
 
 
 def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
-             progress: bool = True) -> PlanResults:
-    """Train or reuse every run of ``plan`` (once per training seed), evaluate every entry, write
-    ``<out>/results.json``."""
+             progress: bool = True, jobs: int = 1) -> PlanResults:
+    """Train or reuse every run of ``plan`` (once per training seed; with ``jobs`` > 1 that many at a time on the
+    CPU first, :func:`train_ahead`), evaluate every entry, write ``<out>/results.json``."""
     from kinpred.data import load_windows
     from kinpred.evaluation.seeds import mean_over_seeds
     from kinpred.training.trainer import training_budget
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if jobs > 1:
+        if resolve_device(device).type != "cpu":
+            raise KinpredError(f"{jobs} trainings at a time run on the CPU, not on {device}: give --device cpu")
+        train_ahead(plan, data_dir, out_dir / "runs", jobs, progress)
     protocol = evaluation_protocol(plan)
     runs: dict[str, object] = {}
     by_key: dict[tuple, object] = {}
@@ -523,7 +568,7 @@ def write_figures(results: PlanResults, plots_dir: str | Path, example: ExampleW
 
 
 def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str = "auto",
-                   progress: bool = True) -> Path:
+                   progress: bool = True, jobs: int = 1) -> Path:
     """Run ``plan`` (:func:`run_plan`), draw its figures and write ``<out>/report.md``; returns the report."""
     import time
 
@@ -531,7 +576,7 @@ def run_experiment(plan: Plan, data_dir: str | Path, out_dir: str | Path, device
 
     started = time.perf_counter()
     out_dir = Path(out_dir)
-    results = run_plan(plan, data_dir, out_dir, device, progress)
+    results = run_plan(plan, data_dir, out_dir, device, progress, jobs)
     images = write_figures(results, out_dir / "plots", predict_example_window(results, plan))
     facts = [f"Plan `{plan.path or plan.name}` on data `{data_dir}`; "
              f"evaluation windows: {', '.join(f'{s}: {len(w)}' for s, w in results.windows.items())}"

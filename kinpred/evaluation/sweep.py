@@ -85,8 +85,9 @@ def ratio_panels(plan: Plan) -> list[list[str]]:
     return list(panels.values())
 
 
-def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True) -> dict:
-    """Generate, train, evaluate and probe at every coupling of ``plan.sweep``; write SWEEP_NAME and
+def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True, jobs: int = 1) -> dict:
+    """Generate, train (``jobs`` at a time: :func:`kinpred.evaluation.experiment.train_ahead`), evaluate and probe at
+    every coupling of ``plan.sweep``; write SWEEP_NAME and
     ``report.md`` under ``out_dir``; return what SWEEP_NAME holds: {"plan", "preset", "panels" (:func:`ratio_panels`),
     "points": [{coupling, ratios, probe, probe_mm}]}; with training seeds, ``ratios`` are the means over the seeds
     and each point also holds ``training_seeds`` and ``seed_ratios`` (:func:`seed_ratios`)."""
@@ -102,7 +103,7 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
         point_dir = out_dir / f"c{coupling:g}"
         data_dir = claim_dataset(out_dir / "data" / point_dir.name, plan.sweep["preset"], plan.sweep["data_seed"],
                                  coupling, progress, runs=point_dir / "runs")
-        results = run_plan(replace(plan, sweep={}), data_dir, point_dir, device, progress)
+        results = run_plan(replace(plan, sweep={}), data_dir, point_dir, device, progress, jobs)
         errors = partner_information(data_dir)
         point = {"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors), "probe_mm": errors}
         if plan.training_seeds:
