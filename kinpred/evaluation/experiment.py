@@ -334,9 +334,14 @@ def train_ahead(plan: Plan, data_dir: Path, runs_dir: Path, jobs: int, progress:
         return
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_train_on_one_thread, config, data_dir, run_dir) for run_dir, config in pending.items()]
-        for future in tqdm(as_completed(futures), total=len(futures), desc=f"training, {jobs} at a time",
-                           unit="run", disable=not progress):
-            future.result()
+        try:
+            for future in tqdm(as_completed(futures), total=len(futures), desc=f"training, {jobs} at a time",
+                               unit="run", disable=not progress):
+                future.result()
+        except BaseException:   # a run failed (or Ctrl-C): start no other (those running finish)
+            for future in futures:
+                future.cancel()
+            raise
 
 
 def _train_on_one_thread(config, data_dir: Path, run_dir: Path) -> None:
