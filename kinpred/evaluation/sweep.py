@@ -87,10 +87,10 @@ def ratio_panels(plan: Plan) -> list[list[str]]:
 
 def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: bool = True, jobs: int = 1) -> dict:
     """Generate, train (``jobs`` at a time: :func:`kinpred.evaluation.experiment.train_ahead`), evaluate and probe at
-    every coupling of ``plan.sweep``; write SWEEP_NAME and
-    ``report.md`` under ``out_dir``; return what SWEEP_NAME holds: {"plan", "preset", "panels" (:func:`ratio_panels`),
-    "points": [{coupling, ratios, probe, probe_mm}]}; with training seeds, ``ratios`` are the means over the seeds
-    and each point also holds ``training_seeds`` and ``seed_ratios`` (:func:`seed_ratios`)."""
+    every coupling of ``plan.sweep``; write SWEEP_NAME and ``report.md`` under ``out_dir``; return what SWEEP_NAME
+    holds: {"plan", "preset", "panels" (:func:`ratio_panels`), "points": [{coupling, ratios, probe, probe_mm}]}; with
+    training seeds, ``ratios`` are the means over the seeds and each point also holds ``training_seeds`` and
+    ``seed_ratios`` (:func:`seed_ratios`)."""
     from kinpred.data.synth.dataset import claim_dataset
     from kinpred.data.synth.probe import gains, partner_information
 
