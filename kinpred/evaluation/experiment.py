@@ -241,6 +241,12 @@ def checked_training_seeds(seeds, path: Path | None = None, where: str = "plan.t
     return tuple(seeds)
 
 
+def entry_seeds(plan: Plan, entry: PlanEntry) -> tuple[int | None, ...]:
+    """The training seeds an entry is trained and evaluated with: the plan's ``training_seeds`` for a learned entry,
+    else (None,), one run of the config's own seed (a baseline: no training at all)."""
+    return plan.training_seeds if entry.baseline is None and plan.training_seeds else (None,)
+
+
 def evaluation_protocol(plan: Plan):
     """The :class:`kinpred.data.protocol.Protocol` of the plan's evaluation windows."""
     from kinpred.data.protocol import Protocol
@@ -324,8 +330,8 @@ def train_ahead(plan: Plan, data_dir: Path, runs_dir: Path, jobs: int, progress:
     from tqdm.auto import tqdm
 
     pending = {}
-    for entry in plan.entries:
-        for seed in (plan.training_seeds or (None,)) if entry.baseline is None else ():
+    for entry in (entry for entry in plan.entries if entry.baseline is None):
+        for seed in entry_seeds(plan, entry):
             config = checked_entry_config(entry, plan, seed)
             run_dir = run_directory(entry, runs_dir, seed, config)
             if not _is_finished(run_dir, config):
@@ -434,7 +440,7 @@ def run_plan(plan: Plan, data_dir: str | Path, out_dir: str | Path, device: str 
                                                 progress=progress)
         split_windows = windows[entry.split]
         indices = evaluation_indices(len(split_windows), plan.max_eval_windows, plan.seed)
-        seeds = plan.training_seeds if entry.baseline is None and plan.training_seeds else (None,)
+        seeds = entry_seeds(plan, entry)
         seeded_rows = []
         for seed in seeds:
             if (entry.run_key, seed) not in by_key:

@@ -68,8 +68,13 @@ def seed_ratios(rows: Sequence[dict]) -> dict[str, dict[str, list[float]]]:
 
 def ratios(rows: Sequence[dict]) -> dict[str, dict[str, float]]:
     """:func:`seed_ratios` averaged over the training seeds (one run: its ratio)."""
+    return mean_ratios(seed_ratios(rows))
+
+
+def mean_ratios(by_seed: dict[str, dict[str, list[float]]]) -> dict[str, dict[str, float]]:
+    """Each ratio of :func:`seed_ratios`' output averaged over its seeds."""
     return {name: {agent: statistics.fmean(values) for agent, values in by_agent.items()}
-            for name, by_agent in seed_ratios(rows).items()}
+            for name, by_agent in by_seed.items()}
 
 
 def ratio_panels(plan: Plan) -> list[list[str]]:
@@ -105,9 +110,10 @@ def run_sweep(plan: Plan, out_dir: str | Path, device: str = "auto", progress: b
                                  coupling, progress, runs=point_dir / "runs")
         results = run_plan(replace(plan, sweep={}), data_dir, point_dir, device, progress, jobs)
         errors = partner_information(data_dir)
-        point = {"coupling": coupling, "ratios": ratios(results.rows), "probe": gains(errors), "probe_mm": errors}
+        by_seed = seed_ratios(results.rows)
+        point = {"coupling": coupling, "ratios": mean_ratios(by_seed), "probe": gains(errors), "probe_mm": errors}
         if plan.training_seeds:
-            point.update(training_seeds=list(plan.training_seeds), seed_ratios=seed_ratios(results.rows))
+            point.update(training_seeds=list(plan.training_seeds), seed_ratios=by_seed)
         points.append(point)
     summary = {"plan": plan.name, "preset": plan.sweep["preset"], "panels": ratio_panels(plan), "points": points}
     (out_dir / SWEEP_NAME).write_text(json.dumps(summary, indent=1) + "\n")
@@ -130,17 +136,19 @@ def sweep_table(points: Sequence[dict]) -> str:
 
 
 def _ratio_cell(point: dict, name: str, agent: str) -> str:
-    if "seed_ratios" not in point:
-        return f"{point['ratios'][name][agent]:.3f}"
-    mean, spread = mean_and_spread(point["seed_ratios"][name][agent])
-    return f"{mean:.3f}" + ("" if spread is None else f" ± {spread:.3f}")
+    spread = _spread(point, name, agent)
+    return f"{point['ratios'][name][agent]:.3f}" + ("" if spread is None else f" ± {spread:.3f}")
+
+
+def _spread(point: dict, name: str, agent: str) -> float | None:
+    """The standard deviation over the training seeds of a ratio at ``point``; None without two seeds or more."""
+    return mean_and_spread(point["seed_ratios"][name][agent])[1] if "seed_ratios" in point else None
 
 
 def _spreads(points: Sequence[dict], name: str, agent: str) -> list[float] | None:
-    """The standard deviation over the training seeds of a ratio at each point; None without seeds."""
-    if "seed_ratios" not in points[0] or len(points[0]["training_seeds"]) < 2:
-        return None
-    return [mean_and_spread(point["seed_ratios"][name][agent])[1] for point in points]
+    """:func:`_spread` at each point (the plot's error bars); None without seeds."""
+    spreads = [_spread(point, name, agent) for point in points]
+    return None if None in spreads else spreads
 
 
 def _agents(points: Sequence[dict]) -> list[str]:
