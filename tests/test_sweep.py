@@ -123,3 +123,18 @@ def test_the_interaction_plan_loads():
     assert ratio_panels(plan) == [["IDD / TCD", "IDD, 5 epochs / TCD"], ["IDD / IDD, strangers"],
                                   ["IDD / IDD, strangers, 2x width"],
                                   ["IDD delayed / IDD", "IDD delayed / IDD, 4 epochs"]]
+
+
+def test_the_wide_strangers_config_is_idd_positions_but_for_partners_and_width():
+    """configs/cpu/idd_strangers_wide.toml copies the IDD positions config (configs have no inheritance): it may differ
+    only in its name, its partners and its mean path's width, so that the interaction plan compares like with like."""
+    from pathlib import Path
+
+    from kinpred.training.config import config_to_dict, load_config
+
+    cpu = Path(__file__).parent.parent / "configs" / "cpu"
+    wide, plain = (config_to_dict(load_config(cpu / name)) for name in ("idd_strangers_wide.toml", "idd_position.toml"))
+    assert (wide.pop("name"), plain.pop("name")) == ("idd_strangers_wide", "idd_position")
+    assert (wide["data"].pop("partners"), plain["data"].pop("partners")) == ("strangers", "recorded")
+    assert (wide["model"].pop("mean_path_width"), plain["model"].pop("mean_path_width")) == (2.0, 1.0)
+    assert wide == plain
