@@ -270,6 +270,27 @@ def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
     assert grouped_count - shared_count == 2 * 3 * (T * T + T)   # two blocks, three more (T, T) FCs each
 
 
+def test_spatial_layer_norm_normalizes_each_frame_over_the_features_as_written_by_hand():
+    """siMLPe's LN of x (B, S, T): per batch element and frame, (x − mean) / √(population variance + eps) over the S
+    features, then scale and shift per feature; computed by hand in numpy (float64)."""
+    import numpy as np
+
+    from kinpred.models.simlpe import SpatialLayerNorm
+
+    g = torch.Generator().manual_seed(4)
+    norm = SpatialLayerNorm(6)
+    with torch.no_grad():
+        norm.scale.copy_(torch.rand(1, 6, 1, generator=g) + 0.5)
+        norm.shift.copy_(torch.randn(1, 6, 1, generator=g))
+    x = torch.randn(3, 6, 5, generator=g) * 4.0 + 2.0
+    values = x.double().numpy()
+    mean = values.mean(axis=1, keepdims=True)
+    variance = ((values - mean) ** 2).mean(axis=1, keepdims=True)
+    by_hand = (values - mean) / np.sqrt(variance + 1e-5) * norm.scale.detach().double().numpy() \
+        + norm.shift.detach().double().numpy()
+    np.testing.assert_allclose(norm(x).detach().double().numpy(), by_hand, rtol=1e-5, atol=1e-5)
+
+
 def _train(model, window, mask, loss_names, steps, lr, reported=None):
     """Adam on the sum of ``loss_names``; returns the sum of ``reported`` (default: the same) before and after."""
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
