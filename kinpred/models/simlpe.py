@@ -50,7 +50,7 @@ class SpatialLayerNorm(nn.Module):
     """siMLPe's LN: normalizes x (B, S, T) over the spatial axis S, with a learned scale and shift per S.
 
     Computed by torch's fused layer_norm on the transposed tensor (the values of siMLPe's mean / variance form to
-    1e-6; forward and backward 2.8x as fast on the CPU, a siMLPe update 31% faster)."""
+    1e-6; forward and backward 2.8x as fast on the CPU, a siMLPe training update about 30% faster)."""
 
     def __init__(self, features: int, eps: float = 1e-5):
         super().__init__()
