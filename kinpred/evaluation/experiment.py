@@ -353,11 +353,16 @@ def train_ahead(plan: Plan, data_dir: Path, runs_dir: Path, jobs: int, progress:
 def _train_on_one_thread(config, data_dir: Path, run_dir: Path) -> None:
     import torch
 
+    torch.set_num_threads(1)
+    _train_or_resume(config, data_dir, run_dir, "cpu", progress=False)
+
+
+def _train_or_resume(config, data_dir: Path, run_dir: Path, device: str, progress: bool) -> None:
+    """Train ``config`` into ``run_dir``, resuming the checkpoint an interrupted training left there."""
     from kinpred.training import train
     from kinpred.training.checkpoint import CHECKPOINT_NAME
 
-    torch.set_num_threads(1)
-    train(config, data_dir, run_dir, device="cpu", resume=(run_dir / CHECKPOINT_NAME).is_file(), progress=False)
+    train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(), progress=progress)
 
 
 def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, device: str, progress: bool,
@@ -369,18 +374,15 @@ def obtain_run(entry: PlanEntry, plan: Plan, data_dir: Path, runs_dir: Path, dev
     An unfinished run of the same config is resumed; a run directory holding a different config is an
     error (kinpred never overwrites a run).
     """
-    from kinpred.training import baseline_run, load_run, train
-    from kinpred.training.checkpoint import CHECKPOINT_NAME
+    from kinpred.training import baseline_run, load_run
 
-    protocol = evaluation_protocol(plan)
     if entry.baseline is not None:
-        return baseline_run(entry.baseline, protocol, windows.skeleton_parents, resolve_device(device),
-                            windows.roles), None
+        return baseline_run(entry.baseline, evaluation_protocol(plan), windows.skeleton_parents,
+                            resolve_device(device), windows.roles), None
     config = checked_entry_config(entry, plan, seed)
     run_dir = run_directory(entry, runs_dir, seed, config)
     if not _is_finished(run_dir, config):
-        train(config, data_dir, run_dir, device=device, resume=(run_dir / CHECKPOINT_NAME).is_file(),
-              progress=progress)
+        _train_or_resume(config, data_dir, run_dir, device, progress)
     return load_run(run_dir, device=resolve_device(device)), run_dir
 
 
