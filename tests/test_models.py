@@ -5,6 +5,7 @@ import copy
 
 import pytest
 import torch
+from torch import nn
 
 from kinpred.errors import KinpredError
 from kinpred.models import (MODEL_CONFIGS, IDDConfig, SiMLPeConfig, build_model, delayed_masks, observed_mask)
@@ -236,6 +237,12 @@ def test_mean_path_width_or_groups_out_of_range_is_refused():
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=0, **TINY), D, SLICES, O, F)
     with pytest.raises(KinpredError, match=r"temporal groups must be in \[1, 16\]"):   # A·D = 16 hidden features
         build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=17, **TINY), D, SLICES, O, F)
+    with pytest.raises(KinpredError, match="mean_path_group_every must be >= 1"):
+        build_model("idd", IDDConfig.fast(mean_path_blocks=2, mean_path_groups=4, mean_path_group_every=0, **TINY),
+                    D, SLICES, O, F)
+    for key in ({"mean_path_group_every": 2}, {"mean_path_common_fc": True}):
+        with pytest.raises(KinpredError, match="need mean_path_groups > 1"):
+            build_model("idd", IDDConfig.fast(mean_path_blocks=2, **key, **TINY), D, SLICES, O, F)
 
 
 def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
@@ -268,6 +275,46 @@ def test_grouped_temporal_fcs_map_each_group_of_features_by_its_own_matrix():
     shared = build_model("idd", IDDConfig.fast(mean_path_blocks=2, **TINY), D, SLICES, O, F)
     grouped_count, shared_count = (sum(p.numel() for p in model.mean_path.parameters()) for model in (grouped, shared))
     assert grouped_count - shared_count == 2 * 3 * (T * T + T)   # two blocks, three more (T, T) FCs each
+
+
+def test_a_common_fc_adds_one_matrix_to_every_groups_own_and_learns_from_every_feature():
+    """With common=True group g's features are mapped by (W + W_g) @ x + b_g, computed by hand per feature; the
+    common W's gradient is the sum of the groups' own gradients."""
+    from kinpred.models.simlpe import MLPBlock
+
+    features, frames = 7, 4
+    block = MLPBlock(features, frames, groups=2, common=True)
+    g = torch.Generator().manual_seed(5)
+    fc = block.temporal_fc
+    with torch.no_grad():
+        for parameter in (fc.weight, fc.bias, fc.common):
+            parameter.copy_(torch.randn(parameter.shape, generator=g))
+    x = torch.randn(3, features, frames, generator=g)
+    group_of = [0, 0, 0, 0, 1, 1, 1]   # ⌊s·2 / 7⌋
+    by_hand = torch.stack([torch.stack([(fc.common + fc.weight[group_of[s]]) @ x[b, s] + fc.bias[group_of[s]]
+                                        for s in range(features)]) for b in range(3)])
+    torch.testing.assert_close(fc(x), by_hand)
+    probe = torch.randn(3, features, frames, generator=g)
+    own, common = torch.autograd.grad((fc(x) * probe).sum(), (fc.weight, fc.common))
+    torch.testing.assert_close(common, own.sum(dim=0))
+
+
+def test_only_every_kth_mean_path_block_is_grouped_the_first_included():
+    """Three blocks, four groups, every second block grouped: blocks 0 and 2 hold (4, T, T) FCs, block 1 siMLPe's
+    (T, T) nn.Linear; with the common FC each grouped block has one more (T, T) matrix."""
+    from kinpred.models.simlpe import GroupedTemporalFC
+
+    def fcs(**keys):
+        model = build_model("idd", IDDConfig.fast(mean_path_blocks=3, mean_path_groups=4, **keys, **TINY),
+                            D, SLICES, O, F)
+        return [block.temporal_fc for block in model.mean_path.blocks]
+
+    every_second = fcs(mean_path_group_every=2)
+    assert [type(fc) for fc in every_second] == [GroupedTemporalFC, nn.Linear, GroupedTemporalFC]
+    assert every_second[0].weight.shape == (4, T, T) and every_second[0].common is None
+    with_common = fcs(mean_path_group_every=2, mean_path_common_fc=True)
+    assert [tuple(fc.common.shape) for fc in with_common[::2]] == [(T, T), (T, T)]
+    assert all(type(fc) is GroupedTemporalFC for fc in fcs())
 
 
 def test_spatial_layer_norm_normalizes_each_frame_over_the_features_as_written_by_hand():

@@ -65,7 +65,9 @@ class IDDConfig:
     observed values and held copies in separate channels (for delayed coupling, where a frame is observed for one
     agent and held for the other).
     mean_path_groups: temporal FCs per mean-path block, one per group of its hidden features (1: siMLPe's one
-    shared FC; kinpred.models.mean_path).
+    shared FC; kinpred.models.mean_path); mean_path_group_every (groups > 1): only every k-th block is grouped, the
+    first included (the others keep one FC); mean_path_common_fc (groups > 1): each group's FC is a common FC plus
+    its own.
     clip_x0: the sampler clips x̂_0 to the training targets' range at every step but the last ("range"),
     or never ("none").
     mean_prior: what the mean path's output is added to: the held observation ("held", siMLPe's residual) or
@@ -98,6 +100,8 @@ class IDDConfig:
     mean_path_width: float = 1.0
     mean_path_gated: bool = False
     mean_path_groups: int = 1
+    mean_path_group_every: int = 1
+    mean_path_common_fc: bool = False
     clip_x0: str = "range"
     diffusion_windows: int = 0
     mean_prior: str = "held"
@@ -126,6 +130,10 @@ class IDDConfig:
             raise KinpredError(f"idd: mean_path_width must be > 0, got {self.mean_path_width}")
         if self.mean_path_groups < 1:
             raise KinpredError(f"idd: mean_path_groups must be >= 1, got {self.mean_path_groups}")
+        if self.mean_path_group_every < 1:
+            raise KinpredError(f"idd: mean_path_group_every must be >= 1, got {self.mean_path_group_every}")
+        if self.mean_path_groups == 1 and (self.mean_path_group_every > 1 or self.mean_path_common_fc):
+            raise KinpredError("idd: mean_path_group_every > 1 and mean_path_common_fc need mean_path_groups > 1")
         if self.condition_skip and self.time_basis == "future":
             raise KinpredError("idd: condition_skip and the mean path exclude each other")
         if self.diffusion_windows < 0 or (self.diffusion_windows and not self.mean_path_blocks):
@@ -354,7 +362,8 @@ class IDD(Predictor):
         self.mean_path = None
         if config.mean_path_blocks:
             self.mean_path = MeanPath(dim, frames, agents, config.mean_path_blocks, config.interaction,
-                                      config.mean_path_width, config.mean_path_gated, config.mean_path_groups)
+                                      config.mean_path_width, config.mean_path_gated, config.mean_path_groups,
+                                      config.mean_path_group_every, config.mean_path_common_fc)
             self.register_buffer("tokens", token_matrix(token_slices, dim), persistent=False)  # (D, K)
         self.denoiser = Denoiser(config, dim, token_slices, positions, agents)
         # largest |x_0| per entry of the diffusion space seen in training: the sampler may clip x̂_0 to it

@@ -14,7 +14,9 @@ spatial FCs' with its product with the features). With ``gated``, the
 input holds an entry's observed value and its held copy in separate channels (x·m, x·(1 − m), m), so the
 near-linear mixer can weigh a frame it saw (a partner seen longer under delayed coupling) unlike one it holds.
 With ``groups`` G > 1 each block's temporal FC is one per group of hidden features (siMLPe shares one over all),
-so that hidden features may extrapolate in time unlike one another (a trunk's rotation unlike a hand's position).
+so that hidden features may extrapolate in time unlike one another (a trunk's rotation unlike a hand's position):
+in every ``group_every``-th block (the first included; the others keep siMLPe's one FC), each group's FC with
+``common_fc`` a common FC plus its own (kinpred.models.simlpe.GroupedTemporalFC).
 It is fitted by siMLPe's published losses (``per_token_l2``: the mean per-joint L2 distance, and its velocity
 twin), and IDD's diffusion then models only what the mean misses. Any mask is supported (delayed coupling
 included): the mask is an input.
@@ -35,7 +37,8 @@ class MeanPath(nn.Module):
     (B, T, A, D) and the mask (B, T, A); zero at first."""
 
     def __init__(self, dim: int, frames: int, agents: int, blocks: int, interaction: bool = True,
-                 width: float = 1.0, gated: bool = False, groups: int = 1):
+                 width: float = 1.0, gated: bool = False, groups: int = 1, group_every: int = 1,
+                 common_fc: bool = False):
         super().__init__()
         self.interaction, self.gated = interaction, gated
         seen = agents if interaction else 1
@@ -45,7 +48,8 @@ class MeanPath(nn.Module):
             raise KinpredError(f"mean path: width {width} leaves no hidden feature of {features}")
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
         self.fc_in = nn.Linear(seen * ((2 if gated else 1) * dim + 1), hidden)
-        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, groups) for _ in range(blocks)))
+        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, 1 if i % group_every else groups, common_fc)
+                                      for i in range(blocks)))
         self.fc_out = nn.Linear(hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
         nn.init.zeros_(self.fc_out.bias)

@@ -66,19 +66,22 @@ class SpatialLayerNorm(nn.Module):
 
 class GroupedTemporalFC(nn.Module):
     """One temporal FC (T, T) per group of consecutive spatial features of x (B, S, T): ``groups`` groups whose
-    sizes differ by at most one (feature s is in group ⌊s·G / S⌋), each initialized as siMLPe's FC.
+    sizes differ by at most one (feature s is in group ⌊s·G / S⌋), each initialized as siMLPe's FC. With
+    ``common``, group g's matrix is a common one plus its own (W + W_g, both starting at about 0): what the groups
+    share is learned from every feature's gradient, what sets a group apart from its own.
 
     The groups are padded with a zero feature to one size m and mapped by one batched matrix product over the G
     groups (a training update of IDD with 16 groups took 1.5x as long with a (T, T) matrix gathered per feature);
     features are picked by index_select, whose backward adds where advanced indexing's sorts (the module's forward
     and backward about 20% faster)."""
 
-    def __init__(self, features: int, frames: int, groups: int):
+    def __init__(self, features: int, frames: int, groups: int, common: bool = False):
         super().__init__()
         self.weight = nn.Parameter(torch.empty(groups, frames, frames))
         for weight in self.weight.data:
             nn.init.xavier_uniform_(weight, gain=1e-8)
         self.bias = nn.Parameter(torch.zeros(groups, frames))
+        self.common = nn.Parameter(torch.zeros(frames, frames)) if common else None
         group_of = torch.arange(features) * groups // features
         sizes = torch.bincount(group_of, minlength=groups)
         slot = torch.arange(features) - (torch.cumsum(sizes, 0) - sizes)[group_of]   # its place in its group
@@ -92,7 +95,8 @@ class GroupedTemporalFC(nn.Module):
         padded = torch.cat([x, x.new_zeros(b, 1, t)], dim=1)
         grouped = padded.index_select(1, self.members.view(-1)).view(b, groups, size, t)
         grouped = grouped.transpose(0, 1).reshape(groups, b * size, t)
-        out = torch.baddbmm(self.bias[:, None], grouped, self.weight.transpose(1, 2))  # (G, B·m, T)
+        weight = self.weight if self.common is None else self.weight + self.common
+        out = torch.baddbmm(self.bias[:, None], grouped, weight.transpose(1, 2))       # (G, B·m, T)
         return out.view(groups, b, size, t).transpose(0, 1).reshape(b, groups * size, t).index_select(1, self.place)
 
 
@@ -100,9 +104,10 @@ class MLPBlock(nn.Module):
     """x + LN_spatial(temporal FC(x)) on x (B, S, T); the FC starts near zero (xavier gain 1e-8).
 
     groups: 1 is siMLPe's block, one temporal FC shared by every spatial feature; G > 1 gives each of G groups
-    of features its own (:class:`GroupedTemporalFC`), so that features may extrapolate in time unlike others."""
+    of features its own (:class:`GroupedTemporalFC`, with ``common`` a common FC plus its own), so that features
+    may extrapolate in time unlike others."""
 
-    def __init__(self, features: int, frames: int, groups: int = 1):
+    def __init__(self, features: int, frames: int, groups: int = 1, common: bool = False):
         super().__init__()
         if not 1 <= groups <= features:
             raise KinpredError(f"temporal groups must be in [1, {features}] (the spatial features), got {groups}")
@@ -111,7 +116,7 @@ class MLPBlock(nn.Module):
             nn.init.xavier_uniform_(self.temporal_fc.weight, gain=1e-8)
             nn.init.zeros_(self.temporal_fc.bias)
         else:
-            self.temporal_fc = GroupedTemporalFC(features, frames, groups)
+            self.temporal_fc = GroupedTemporalFC(features, frames, groups, common)
         self.norm = SpatialLayerNorm(features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
