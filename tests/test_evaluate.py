@@ -219,8 +219,9 @@ paper = "Const-Vel"
 
 def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
     """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and a long config (its
-    own epochs) is the demo's but for one temporal FC per mean-path block (the demo's: 16 grouped), its mirrored
-    share and weight decay (the plan's); IDD positions' also has a 16-block mean path."""
+    own epochs) is the demo's but for one temporal FC per mean-path block (the demo's: 16 groups in every second
+    block, with a common FC), its mirrored share and weight decay (the plan's); IDD positions' also has a 16-block
+    mean path."""
     from pathlib import Path
 
     from kinpred.evaluation.experiment import entry_config, load_plan
@@ -239,7 +240,9 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
             continue
         assert entry.config.name == demo_entry.config.name.replace(".toml", "_long.toml")
         own, demos = config_to_dict(config), config_to_dict(demo_config)
-        assert (own["model"].pop("mean_path_groups"), demos["model"].pop("mean_path_groups")) == (1, 16)
+        grouping = ("mean_path_groups", "mean_path_group_every", "mean_path_common_fc")
+        popped = [(own["model"].pop(key), demos["model"].pop(key)) for key in grouping]
+        assert popped == [(1, 16), (1, 2), (False, True)]
         if entry.name == "IDD positions":
             assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
         for document in (own, demos):
