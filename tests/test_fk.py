@@ -40,6 +40,28 @@ def test_fk_matches_reference_on_hhi_tree():
         np.testing.assert_allclose(global_rot[b].numpy(), ref_rot, atol=1e-12)
 
 
+def test_global_rotations_alone_and_positions_from_global_rotations_match_the_reference():
+    rng = np.random.default_rng(3)
+    rotations, offsets, root = random_pose(rng, 5, len(HHI_PARENTS))
+    fk = ForwardKinematics(HHI_PARENTS)
+    global_rot = fk.global_rotations(torch.from_numpy(rotations))
+    references = [reference_fk(HHI_PARENTS, rotations[b], offsets, root[b]) for b in range(5)]
+    np.testing.assert_allclose(global_rot.numpy(), np.stack([rot for rot, _ in references]), atol=1e-12)
+    # from the reference's global rotations (not ours), per-subject offsets broadcast over two frames each
+    subject_offsets = np.stack([offsets, 1.5 * offsets])[:, None]                       # (2, 1, J, 3)
+    ref_global = np.stack([rot for rot, _ in references])
+    tiled = np.concatenate([ref_global, ref_global[:1]]).reshape(2, 3, *ref_global.shape[1:])
+    roots = np.concatenate([root, root[:1]]).reshape(2, 3, 3)
+    positions = fk.positions_from_global(torch.from_numpy(tiled), torch.from_numpy(subject_offsets),
+                                         torch.from_numpy(roots))
+    assert positions.shape == (2, 3, len(HHI_PARENTS), 3)
+    local = np.concatenate([rotations, rotations[:1]]).reshape(2, 3, *rotations.shape[1:])
+    for s in range(2):
+        for f in range(3):
+            _, expected = reference_fk(HHI_PARENTS, local[s, f], subject_offsets[s, 0], roots[s, f])
+            np.testing.assert_allclose(positions[s, f].numpy(), expected, atol=1e-12)
+
+
 def test_fk_keeps_link_lengths_and_broadcasts_per_subject_offsets():
     rng = np.random.default_rng(1)
     rotations, _, root = random_pose(rng, 6, len(HHI_PARENTS))

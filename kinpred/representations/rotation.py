@@ -73,9 +73,9 @@ class RotationRepresentation(Representation):
     pelvis (3, as the position representation's): a model then sees where every joint (the partner's hands,
     its trunk) is without composing the FK itself.
     Decoding reads the rotations only: it projects every rotation onto SO(3) (``projection``: "svd" or
-    "gram_schmidt"; quaternions are normalized), takes global ones back to local (R_parentᵀ R_joint, exact on
-    SO(3)) and computes positions by FK with the subject's offsets, so decoded link lengths equal the offsets'
-    exactly.
+    "gram_schmidt"; quaternions are normalized) and computes positions by FK with the subject's offsets (global
+    rotations directly, p_j = p_parent + R_parent offsets[j]; their local ones, R_parentᵀ R_joint, exact on SO(3),
+    for the state), so decoded link lengths equal the offsets' exactly.
     """
 
     is_angle = True
@@ -124,7 +124,7 @@ class RotationRepresentation(Representation):
                                "only (e.g. a position-model prediction)")
         rotations = state.local_rotations
         if self.rotations == "global":
-            rotations = self.fk.transforms(rotations, state.offsets[..., None, :, :], state.root_translation)[0]
+            rotations = self.fk.global_rotations(rotations)
         features = self.encoding.to_features(rotations)                            # (..., T, J, k)
         tokens = features[..., 1:, :]
         if self.joint_positions:
@@ -137,7 +137,9 @@ class RotationRepresentation(Representation):
         k = self.encoding.size
         encoded = torch.cat((features[..., None, 3:3 + k], self._non_root_tokens(features)[..., :k]), dim=-2)
         rotations = self.encoding.from_features(encoded, self.projection)
+        offsets_per_frame = offsets[..., None, :, :]
         if self.rotations == "global":
-            rotations = self.fk.local_rotations(rotations)
-        positions = self.fk.positions(rotations, offsets[..., None, :, :], root_translation)
+            positions = self.fk.positions_from_global(rotations, offsets_per_frame, root_translation)
+            return AgentState(positions, root_translation, self.fk.local_rotations(rotations), offsets)
+        positions = self.fk.positions(rotations, offsets_per_frame, root_translation)
         return AgentState(positions, root_translation, rotations, offsets)

@@ -43,6 +43,32 @@ class ForwardKinematics:
                 as_tensor(self._unsort)]
         return self._device_indices[device]
 
+    def _level_rotations(self, local_rotations: torch.Tensor) -> list[torch.Tensor]:
+        """Global rotations level by level: one (..., joints of the level, 3, 3) per depth of the tree."""
+        levels, _ = self._indices(local_rotations.device)
+        rotations = [local_rotations.index_select(-3, levels[0][0])]
+        for joints, parents in levels[1:]:
+            rotations.append(rotations[-1].index_select(-3, parents) @ local_rotations.index_select(-3, joints))
+        return rotations
+
+    def _level_positions(self, level_rotations: list[torch.Tensor], offsets: torch.Tensor,
+                         root_translation: torch.Tensor) -> list[torch.Tensor]:
+        """Positions level by level (one (..., joints of the level, 3) per depth) from the global rotations
+        level by level: p_j = p_parent + R_parent @ offsets[j]."""
+        levels, _ = self._indices(root_translation.device)
+        positions = [(root_translation + offsets[..., 0, :])[..., None, :]]
+        for (joints, parents), parent_rotations in zip(levels[1:], level_rotations):
+            offset = offsets.index_select(-2, joints)
+            positions.append(positions[-1].index_select(-2, parents)
+                             + (parent_rotations.index_select(-3, parents) @ offset[..., None])[..., 0])
+        return positions
+
+    def _unsorted(self, per_level: list[torch.Tensor], batch: torch.Size, dim: int) -> torch.Tensor:
+        """(*batch, J, ...) in joint order from one tensor per level, joints along ``dim`` (-3 or -2)."""
+        _, unsort = self._indices(per_level[0].device)
+        joined = torch.cat([x.expand(*batch, *x.shape[dim:]) for x in per_level], dim=dim)
+        return joined.index_select(dim, unsort)
+
     def transforms(self, local_rotations: torch.Tensor, offsets: torch.Tensor,
                    root_translation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Global joint rotations (..., J, 3, 3) and positions (..., J, 3).
@@ -50,21 +76,24 @@ class ForwardKinematics:
         local_rotations: (..., J, 3, 3); offsets: (..., J, 3), broadcastable (e.g. (J, 3) or (B, 1, J, 3));
         root_translation: (..., 3).
         """
-        levels, unsort = self._indices(local_rotations.device)
-        root = levels[0][0]
-        rotations = [local_rotations.index_select(-3, root)]
-        positions = [(root_translation + offsets[..., 0, :])[..., None, :]]
-        for joints, parents in levels[1:]:
-            parent_rot = rotations[-1].index_select(-3, parents)
-            parent_pos = positions[-1].index_select(-2, parents)
-            offset = offsets.index_select(-2, joints)
-            rotations.append(parent_rot @ local_rotations.index_select(-3, joints))
-            positions.append(parent_pos + (parent_rot @ offset[..., None])[..., 0])
+        rotations = self._level_rotations(local_rotations)
+        positions = self._level_positions(rotations, offsets, root_translation)
         batch = torch.broadcast_shapes(local_rotations.shape[:-3], offsets.shape[:-2],
                                        root_translation.shape[:-1])
-        rotations = torch.cat([r.expand(*batch, *r.shape[-3:]) for r in rotations], dim=-3)
-        positions = torch.cat([p.expand(*batch, *p.shape[-2:]) for p in positions], dim=-2)
-        return rotations.index_select(-3, unsort), positions.index_select(-2, unsort)
+        return self._unsorted(rotations, batch, -3), self._unsorted(positions, batch, -2)
+
+    def global_rotations(self, local_rotations: torch.Tensor) -> torch.Tensor:
+        """Global joint rotations (..., J, 3, 3) from local ones: :meth:`transforms`' first output alone."""
+        return self._unsorted(self._level_rotations(local_rotations), local_rotations.shape[:-3], -3)
+
+    def positions_from_global(self, global_rotations: torch.Tensor, offsets: torch.Tensor,
+                              root_translation: torch.Tensor) -> torch.Tensor:
+        """Joint positions (..., J, 3) from global rotations (..., J, 3, 3): p_j = p_parent + R_parent @ offsets[j],
+        with no composition of local rotations (offsets, root_translation as in :meth:`transforms`)."""
+        levels, _ = self._indices(global_rotations.device)
+        rotations = [global_rotations.index_select(-3, joints) for joints, _ in levels]
+        batch = torch.broadcast_shapes(global_rotations.shape[:-3], offsets.shape[:-2], root_translation.shape[:-1])
+        return self._unsorted(self._level_positions(rotations, offsets, root_translation), batch, -2)
 
     def positions(self, local_rotations: torch.Tensor, offsets: torch.Tensor,
                   root_translation: torch.Tensor) -> torch.Tensor:
