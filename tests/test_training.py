@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -20,6 +21,8 @@ from kinpred.skeleton.rotations import rotvec_to_rotmat
 from kinpred.training import (CHECKPOINT_NAME, DataConfig, RepresentationConfig, RunConfig, TrainConfig,
                               TrainingDiverged, load_checkpoint, load_run, save_checkpoint)
 from kinpred.training.trainer import train_on_windows
+
+REPO = Path(__file__).resolve().parents[1]
 
 PROTOCOL = Protocol(observed=6, future=6, stride=2)
 
@@ -482,3 +485,26 @@ def test_evaluation_rows_and_reports_name_the_representation_options(tiny_datase
                  "--out", str(out)]) == 0
     assert json.loads(out.read_text())["rotations"] is None
     assert "[position] on test" in capsys.readouterr().out
+
+
+def test_bench_train_times_several_configs_in_turn_and_gives_each_ratio_to_the_first(capsys):
+    """Two configs, two rounds of one update each: a list of both (in order), each median over its two timed
+    updates, its ratio the quotient of the two medians; one config alone prints one JSON object."""
+    import json
+
+    from kinpred.cli import main
+
+    simlpe, idd = (str(REPO / "configs" / "cpu" / f"{name}.toml") for name in ("simlpe", "idd_position"))
+    assert main(["bench", "train", "--config", simlpe, idd, "--batch-size", "2", "--updates", "1", "--rounds", "2",
+                 "--threads", "1", "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)
+    assert [r["config"] for r in results] == ["simlpe", "idd_position"]
+    assert all(r["updates"] == 2 and r["batch_size"] == 2 for r in results)
+    assert results[0]["ratio_to_first"] == 1.0
+    assert results[1]["ratio_to_first"] == pytest.approx(results[1]["seconds_per_update"]
+                                                         / results[0]["seconds_per_update"])
+    assert all(r["windows_per_s"] == pytest.approx(2 / r["seconds_per_update"]) for r in results)
+    assert main(["bench", "train", "--config", simlpe, "--batch-size", "2", "--updates", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["config"] == "simlpe"
+    assert main(["bench", "train", "--config", simlpe, "--rounds", "0"]) == 2
+    assert "--rounds must be at least 1, got 0" in capsys.readouterr().err

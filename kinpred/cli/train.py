@@ -50,13 +50,19 @@ def run(args) -> int:
 
 def register_bench(bench) -> None:
     """``kinpred bench train`` and ``kinpred bench sample``."""
-    parser = bench.add_parser("train", help="training windows/s of a config (random windows, no dataset)")
-    parser.add_argument("--config", type=Path, required=True)
+    parser = bench.add_parser("train", help="training windows/s of one or more configs (random windows, no "
+                                            "dataset), timed in turn in one process")
+    parser.add_argument("--config", type=Path, nargs="+", required=True,
+                        help="one config, or several to compare: each round times every one in turn")
     add_device_option(parser)
-    parser.add_argument("--batch-size", type=int, help="windows per update (default: the config's)")
-    parser.add_argument("--updates", type=int, default=3, help="timed updates (median; default 3)")
+    parser.add_argument("--batch-size", type=int, help="windows per update (default: each config's)")
+    parser.add_argument("--updates", type=int, default=3, help="timed updates per config and round (default 3)")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="rounds over the configs (default 1); the median is over every round's updates")
     add_threads_option(parser)
-    parser.add_argument("--json", action="store_true", help="print JSON (key windows_per_s)")
+    parser.add_argument("--json", action="store_true",
+                        help="print JSON (key windows_per_s; with several configs a list, each with "
+                             "ratio_to_first)")
     parser.set_defaults(func=run_bench_train)
 
     parser = bench.add_parser("sample", help="batch-1 latency of one prediction of every agent: the config's "
@@ -86,13 +92,17 @@ def run_bench_train(args) -> int:
     set_torch_threads(args.threads)
     _positive(args.batch_size, "--batch-size")
     _positive(args.updates, "--updates")
-    result = bench_train(load_config(args.config), resolve_device(args.device), args.batch_size, args.updates)
+    _positive(args.rounds, "--rounds")
+    results = bench_train([load_config(path) for path in args.config], resolve_device(args.device),
+                          args.batch_size, args.updates, args.rounds)
     if args.json:
-        print(json.dumps(result))
-    else:
+        print(json.dumps(results[0] if len(results) == 1 else results))
+        return 0
+    for result in results:
+        ratio = f", {result['ratio_to_first']:.2f}x the first's time per update" if len(results) > 1 else ""
         print(f"{result['config']} ({result['model']}, {result['representation']}) on {result['device']} "
               f"({result['threads']} threads): {result['windows_per_s']:.1f} windows/s "
-              f"(batch {result['batch_size']}, median of {result['updates']} updates)")
+              f"(batch {result['batch_size']}, median of {result['updates']} updates){ratio}")
     return 0
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable, Sequence
 
 import torch
 
@@ -50,17 +51,17 @@ def untrained_run(config: RunConfig, device: torch.device, parents=HHI_PARENTS) 
                config.sample.steps, device)
 
 
-def bench_train(config: RunConfig, device: torch.device, batch_size: int | None = None, updates: int = 3,
-                seed: int = 0) -> dict:
-    """Training windows/s of ``config``: encode + model loss + joint-space losses + backward + clip + AdamW,
-    over ``updates`` timed updates after one warm-up update (data loading excluded)."""
+def training_update(config: RunConfig, device: torch.device, batch_size: int | None = None,
+                    seed: int = 0) -> Callable[[], None]:
+    """One training update of ``config`` (encode + model loss + joint-space losses + backward + clip + AdamW) on
+    fixed random windows, to be called repeatedly: its model and optimizer persist between calls."""
     from kinpred.representations import Normalizer
 
-    batch_size = batch_size or config.train.batch_size
     run = untrained_run(config, device)
     generator = torch.Generator().manual_seed(seed)
     frames = config.data.observed + config.data.future
-    states = tuple(random_states(batch_size, frames, generator).to(device) for _ in run.roles)
+    states = tuple(random_states(batch_size or config.train.batch_size, frames, generator).to(device)
+                   for _ in run.roles)
     with torch.no_grad():
         normalizer = Normalizer.fit(run.codec.encode(*states)[0], min_std=run.codec.representation.feature_floor)
     masks = window_masks(frames, config.data.observed,
@@ -75,18 +76,37 @@ def bench_train(config: RunConfig, device: torch.device, batch_size: int | None 
                                config.data.observed)
         optimizer_update(losses["loss"], run.model, optimizer, config.train.grad_clip, DistContext())
 
-    update()
-    seconds = []
-    for _ in range(updates):
-        _synchronize(device)
-        started = time.perf_counter()
+    return update
+
+
+def bench_train(configs: Sequence[RunConfig], device: torch.device, batch_size: int | None = None,
+                updates: int = 3, rounds: int = 1, seed: int = 0) -> list[dict]:
+    """Seconds per training update and windows/s of each config (data loading excluded), in one process: one
+    warm-up update each, then ``rounds`` rounds, each timing ``updates`` updates of every config in turn, so that
+    a machine whose load changes slows them alike; the median over all rounds, and the ratio of each config's
+    time per update to the first config's ("ratio_to_first")."""
+    steps = [training_update(config, device, batch_size, seed) for config in configs]
+    for update in steps:
         update()
-        _synchronize(device)
-        seconds.append(time.perf_counter() - started)
-    median = statistics.median(seconds)
-    return {"config": config.name, "model": config.model_name, "representation": config.representation.name,
-            "device": str(device), "threads": torch.get_num_threads(), "batch_size": batch_size,
-            "updates": updates, "seconds_per_update": median, "windows_per_s": batch_size / median}
+    seconds: list[list[float]] = [[] for _ in configs]
+    for _ in range(rounds):
+        for update, timed in zip(steps, seconds):
+            for _ in range(updates):
+                _synchronize(device)
+                started = time.perf_counter()
+                update()
+                _synchronize(device)
+                timed.append(time.perf_counter() - started)
+    medians = [statistics.median(timed) for timed in seconds]
+    results = []
+    for config, median in zip(configs, medians):
+        size = batch_size or config.train.batch_size
+        results.append({"config": config.name, "model": config.model_name,
+                        "representation": config.representation.name, "device": str(device),
+                        "threads": torch.get_num_threads(), "batch_size": size, "updates": updates * rounds,
+                        "seconds_per_update": median, "windows_per_s": size / median,
+                        "ratio_to_first": median / medians[0]})
+    return results
 
 
 def bench_sample(run: Run, device: torch.device, samplers=DEFAULT_SAMPLERS, samples: int = 1,
