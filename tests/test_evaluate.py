@@ -221,7 +221,7 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
     """cpu_long's rows are the demo's; each config the demo's trains 6x its demo epochs, and a long config (its
     own epochs) is the demo's but for one temporal FC per mean-path block (the demo's: 16 groups in every second
     block, with a common FC), its mirrored share and weight decay (the plan's); IDD positions' also has a 16-block
-    mean path."""
+    mean path, IDD 6D + FK's a narrower one (0.34 of its features against the demo's 0.45)."""
     from pathlib import Path
 
     from kinpred.evaluation.experiment import entry_config, load_plan
@@ -245,6 +245,8 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
         assert popped == [(1, 16), (1, 2), (False, True)]
         if entry.name == "IDD positions":
             assert (own["model"].pop("mean_path_blocks"), demos["model"].pop("mean_path_blocks")) == (16, 8)
+        else:
+            assert (own["model"].pop("mean_path_width"), demos["model"].pop("mean_path_width")) == (0.34, 0.45)
         for document in (own, demos):
             del document["name"], document["train"]["epochs"], document["train"]["mirror"]
             del document["train"]["weight_decay"]
