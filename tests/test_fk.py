@@ -94,6 +94,7 @@ def test_fk_is_differentiable_in_rotations_and_offsets():
     off = torch.from_numpy(offsets).requires_grad_()
     fk = ForwardKinematics(parents)
     assert torch.autograd.gradcheck(lambda r, o: fk.positions(r, o, torch.from_numpy(root)), (rot, off))
+    assert torch.autograd.gradcheck(lambda r, o: fk.positions_from_global(r, o, torch.from_numpy(root)), (rot, off))
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
