@@ -69,6 +69,13 @@ class ForwardKinematics:
         joined = torch.cat([x.expand(*batch, *x.shape[dim:]) for x in per_level], dim=dim)
         return joined.index_select(dim, unsort)
 
+    def _positions(self, level_rotations: list[torch.Tensor], rotation_batch: torch.Size, offsets: torch.Tensor,
+                   root_translation: torch.Tensor) -> torch.Tensor:
+        """Positions (..., J, 3) in joint order from the global rotations level by level (their batch dims
+        ``rotation_batch``); the batch is theirs, the offsets' and the root's broadcast."""
+        batch = torch.broadcast_shapes(rotation_batch, offsets.shape[:-2], root_translation.shape[:-1])
+        return self._unsorted(self._level_positions(level_rotations, offsets, root_translation), batch, -2)
+
     def transforms(self, local_rotations: torch.Tensor, offsets: torch.Tensor,
                    root_translation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Global joint rotations (..., J, 3, 3) and positions (..., J, 3).
@@ -77,28 +84,27 @@ class ForwardKinematics:
         root_translation: (..., 3).
         """
         rotations = self._level_rotations(local_rotations)
-        positions = self._level_positions(rotations, offsets, root_translation)
-        batch = torch.broadcast_shapes(local_rotations.shape[:-3], offsets.shape[:-2],
-                                       root_translation.shape[:-1])
-        return self._unsorted(rotations, batch, -3), self._unsorted(positions, batch, -2)
+        positions = self._positions(rotations, local_rotations.shape[:-3], offsets, root_translation)
+        return self._unsorted(rotations, positions.shape[:-2], -3), positions
 
     def global_rotations(self, local_rotations: torch.Tensor) -> torch.Tensor:
         """Global joint rotations (..., J, 3, 3) from local ones: :meth:`transforms`' first output alone."""
         return self._unsorted(self._level_rotations(local_rotations), local_rotations.shape[:-3], -3)
 
-    def positions_from_global(self, global_rotations: torch.Tensor, offsets: torch.Tensor,
-                              root_translation: torch.Tensor) -> torch.Tensor:
-        """Joint positions (..., J, 3) from global rotations (..., J, 3, 3): p_j = p_parent + R_parent @ offsets[j],
-        with no composition of local rotations (offsets, root_translation as in :meth:`transforms`)."""
-        levels, _ = self._indices(global_rotations.device)
-        rotations = [global_rotations.index_select(-3, joints) for joints, _ in levels]
-        batch = torch.broadcast_shapes(global_rotations.shape[:-3], offsets.shape[:-2], root_translation.shape[:-1])
-        return self._unsorted(self._level_positions(rotations, offsets, root_translation), batch, -2)
-
     def positions(self, local_rotations: torch.Tensor, offsets: torch.Tensor,
                   root_translation: torch.Tensor) -> torch.Tensor:
         """Joint positions (..., J, 3); arguments as in :meth:`transforms`."""
-        return self.transforms(local_rotations, offsets, root_translation)[1]
+        return self._positions(self._level_rotations(local_rotations), local_rotations.shape[:-3], offsets,
+                               root_translation)
+
+    def positions_from_global(self, global_rotations: torch.Tensor, offsets: torch.Tensor,
+                              root_translation: torch.Tensor) -> torch.Tensor:
+        """Joint positions (..., J, 3) from global rotations (..., J, 3, 3): p_j = p_parent + R_parent @ offsets[j],
+        with no composition of local rotations (offsets, root_translation as in :meth:`transforms`). The deepest
+        level's rotations are not read: no joint hangs from them."""
+        levels, _ = self._indices(global_rotations.device)
+        parents_rotations = [global_rotations.index_select(-3, joints) for joints, _ in levels[:-1]]
+        return self._positions(parents_rotations, global_rotations.shape[:-3], offsets, root_translation)
 
     def local_rotations(self, global_rotations: torch.Tensor) -> torch.Tensor:
         """Local rotations (..., J, 3, 3) from global ones (..., J, 3, 3), :meth:`transforms`' inverse:
