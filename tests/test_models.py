@@ -302,7 +302,7 @@ def test_a_common_fc_adds_one_matrix_to_every_groups_own_and_learns_from_every_f
 def test_only_every_kth_mean_path_block_is_grouped_the_first_included():
     """Three blocks, four groups, every second block grouped: blocks 0 and 2 hold (4, T, T) FCs, block 1 siMLPe's
     (T, T) nn.Linear; with the common FC each grouped block has one more (T, T) matrix."""
-    from kinpred.models.simlpe import GroupedTemporalFC
+    from kinpred.models.simlpe import GroupedTemporalFC, MLPBlock
 
     def fcs(**keys):
         model = build_model("idd", IDDConfig.fast(mean_path_blocks=3, mean_path_groups=4, **keys, **TINY),
@@ -315,6 +315,8 @@ def test_only_every_kth_mean_path_block_is_grouped_the_first_included():
     with_common = fcs(mean_path_group_every=2, mean_path_common_fc=True)
     assert [tuple(fc.common.shape) for fc in with_common[::2]] == [(T, T), (T, T)]
     assert all(type(fc) is GroupedTemporalFC for fc in fcs())
+    with pytest.raises(KinpredError, match="a common temporal FC needs groups > 1"):
+        MLPBlock(4, T, groups=1, common=True)
 
 
 def test_spatial_layer_norm_normalizes_each_frame_over_the_features_as_written_by_hand():

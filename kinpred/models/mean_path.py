@@ -48,8 +48,8 @@ class MeanPath(nn.Module):
             raise KinpredError(f"mean path: width {width} leaves no hidden feature of {features}")
         self.register_buffer("dct", dct_matrix(frames), persistent=False)   # (T, T), orthogonal
         self.fc_in = nn.Linear(seen * ((2 if gated else 1) * dim + 1), hidden)
-        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, 1 if i % group_every else groups, common_fc)
-                                      for i in range(blocks)))
+        grouped = [i % group_every == 0 and groups > 1 for i in range(blocks)]
+        self.blocks = nn.Sequential(*(MLPBlock(hidden, frames, groups if g else 1, common_fc and g) for g in grouped))
         self.fc_out = nn.Linear(hidden, features)
         nn.init.xavier_uniform_(self.fc_out.weight, gain=1e-8)
         nn.init.zeros_(self.fc_out.bias)

@@ -111,6 +111,8 @@ class MLPBlock(nn.Module):
         super().__init__()
         if not 1 <= groups <= features:
             raise KinpredError(f"temporal groups must be in [1, {features}] (the spatial features), got {groups}")
+        if common and groups == 1:
+            raise KinpredError("a common temporal FC needs groups > 1 (one FC is already common to every feature)")
         if groups == 1:
             self.temporal_fc = nn.Linear(frames, frames)
             nn.init.xavier_uniform_(self.temporal_fc.weight, gain=1e-8)
