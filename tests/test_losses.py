@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from kinpred.errors import KinpredError
 from kinpred.losses import (LossWeights, diffusion_mse, fk_position_loss, fk_velocity_loss, geodesic_loss,
-                            link_length_loss, velocity_loss)
+                            link_length_loss, root_position_loss, velocity_loss)
 from kinpred.representations import get_representation
 from kinpred.skeleton import AgentState, ForwardKinematics
 from kinpred.skeleton.hhi import HHI_PARENTS
@@ -47,6 +47,16 @@ def test_fk_position_loss_is_pelvis_aligned_mean_distance_in_meters():
     moved = moved + torch.tensor([5.0, -1.0, 2.0], dtype=moved.dtype)  # a global shift does not count
     pred = AgentState(moved, target.root_translation, None, target.offsets)
     assert fk_position_loss(pred, target).item() == pytest.approx(0.5 / 20, rel=1e-12)
+
+
+def test_root_position_loss_is_the_pelvis_distance_by_hand_and_blind_to_the_other_joints():
+    target = fk_state(1, frames=2)
+    moved = target.positions.clone()
+    moved[..., 0, 0, :] += torch.tensor([0.3, 0.0, 0.4], dtype=moved.dtype)   # the pelvis 0.5 m off at frame 0
+    moved[..., LEFT_HAND, :] += 1.0                                           # a hand off at every frame: unseen
+    pred = AgentState(moved, target.root_translation, None, target.offsets)
+    assert root_position_loss(pred, target).item() == pytest.approx(0.5 / 2, rel=1e-12)   # mean over 2 frames
+    assert root_position_loss(target, target).item() == 0.0
 
 
 def test_fk_velocity_loss_is_the_pelvis_aligned_displacement_error_by_hand():
@@ -112,7 +122,8 @@ def test_link_length_loss_is_zero_for_fk_positions_and_measures_a_stretched_bone
 
 
 def test_loss_weights_defaults_and_validation():
-    assert LossWeights() == LossWeights(diffusion=1.0, fk_position=0.0, geodesic=0.0, velocity=0.0, link_length=0.0)
+    assert LossWeights() == LossWeights(diffusion=1.0, mean_path=1.0, fk_position=0.0, fk_velocity=0.0,
+                                        root_position=0.0, geodesic=0.0, velocity=0.0, link_length=0.0)
     with pytest.raises(KinpredError, match="fk_position"):
         LossWeights(fk_position=-1.0)
     with pytest.raises(KinpredError, match="velocity"):

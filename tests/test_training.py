@@ -380,6 +380,40 @@ def test_joint_space_losses_vanish_for_a_perfect_estimate_and_not_otherwise():
     assert float(velocity) > 1e-4
 
 
+def test_the_mean_path_weight_scales_the_models_mean_path_terms_and_root_position_adds_the_pelvis_distance():
+    """total = diffusion weight × diffusion + mean_path weight × (mean_path + mean_velocity) + other own terms +
+    root_position weight × the decoded pelvis' mean distance (m), computed here by hand from the decoded states."""
+    from kinpred.losses import LossWeights
+    from kinpred.representations import Normalizer
+    from kinpred.training.run import make_codec, window_masks
+    from kinpred.training.trainer import batch_masks, window_losses
+
+    class WithOwnTerms(torch.nn.Module):
+        """Fixed own terms, and an estimate 0.3 off on the unobserved entries."""
+
+        def forward(self, window, mask):
+            own = {"diffusion": torch.tensor(2.0), "mean_path": torch.tensor(3.0), "mean_velocity": torch.tensor(5.0),
+                   "other": torch.tensor(7.0)}
+            return own, window + 0.3 * torch.where(mask[..., None], 0.0, 1.0)
+
+    cg, cr = smooth_windows().get(torch.arange(4))
+    codec = make_codec(RepresentationConfig("position"), HHI_PARENTS, PROTOCOL.observed)
+    normalizer = Normalizer.fit(codec.encode(cg, cr)[0])
+    mask = batch_masks(window_masks(PROTOCOL.window, PROTOCOL.observed, None), 4)
+    weights = LossWeights(diffusion=0.5, mean_path=0.25, root_position=10.0)
+    terms = window_losses(WithOwnTerms(), codec, normalizer, weights, (cg, cr), mask, PROTOCOL.observed)
+    features, transform = codec.encode(cg, cr)
+    estimate = WithOwnTerms()(normalizer.normalize(features), mask)[1]
+    decoded = codec.decode(normalizer.denormalize(estimate), cg.offsets, cr.offsets, transform)
+    future = slice(PROTOCOL.observed, None)
+    pelvis = [torch.linalg.vector_norm(p.positions[:, future, 0] - t.positions[:, future, 0], dim=-1).mean()
+              for p, t in zip(decoded, (cg, cr))]
+    assert float(pelvis[0]) > 1e-3
+    assert torch.isclose(terms["root_position"], (pelvis[0] + pelvis[1]) / 2, rtol=1e-5)
+    assert torch.isclose(terms["loss"], 0.5 * 2 + 0.25 * (3 + 5) + 7 + 10 * terms["root_position"])
+    assert "fk_position" not in terms
+
+
 def test_joint_space_losses_count_only_the_delayed_target():
     """Under delayed masks each window's joint-space terms are its target agent's: an error on the partner's
     frames after its delay costs nothing, and an error on the target costs what it costs on those windows."""

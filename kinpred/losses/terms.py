@@ -52,6 +52,12 @@ def fk_position_loss(pred: AgentState, target: AgentState) -> torch.Tensor:
     return torch.linalg.vector_norm(aligned[0] - aligned[1], dim=-1).mean()
 
 
+def root_position_loss(pred: AgentState, target: AgentState) -> torch.Tensor:
+    """Mean Euclidean distance (meters) between the root joints' (the pelvis') positions (..., T, 3) in the frame
+    both states are in: where the body is, which the pelvis-aligned :func:`fk_position_loss` does not see."""
+    return torch.linalg.vector_norm(pred.positions[..., 0, :] - target.positions[..., 0, :], dim=-1).mean()
+
+
 def fk_velocity_loss(pred: AgentState, target: AgentState) -> torch.Tensor:
     """Mean Euclidean distance (meters per frame) between the frame-to-frame displacements of pelvis-aligned
     joint positions (..., T, J, 3): siMLPe's velocity loss, on the decoded positions of any representation."""
@@ -97,11 +103,17 @@ def link_length_loss(positions: torch.Tensor, offsets: torch.Tensor, parents: Se
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weight of each loss term in the training objective (from the run config's [losses] table)."""
+    """Weight of each loss term in the training objective (from the run config's [losses] table).
+
+    diffusion and mean_path weigh a model's own terms: IDD's diffusion loss, and its mean path's "mean_path" and
+    "mean_velocity" (siMLPe's per-joint L2 losses on the normalized features); the others the trainer's joint-space
+    terms on the decoded estimate (kinpred.training.trainer.window_losses)."""
 
     diffusion: float = 1.0
+    mean_path: float = 1.0
     fk_position: float = 0.0
     fk_velocity: float = 0.0
+    root_position: float = 0.0
     geodesic: float = 0.0
     velocity: float = 0.0
     link_length: float = 0.0

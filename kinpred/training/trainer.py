@@ -113,12 +113,14 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     """The loss terms of one batch of windows (``states``: one per agent, in role order), and their weighted
     sum under "loss".
 
-    The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``); the
-    joint-space terms of ``weights`` (fk_position, fk_velocity, geodesic, link_length on the decoded future,
-    feature_velocity on the features) are added where their weight is non-zero, each agent's on the windows that
+    The model's own terms count with weight 1 (``diffusion`` with ``weights.diffusion``, a mean path's
+    ``mean_path`` and ``mean_velocity`` with ``weights.mean_path``); the joint-space terms of ``weights``
+    (fk_position, fk_velocity, root_position, geodesic, link_length on the decoded future, feature_velocity on the
+    features) are added where their weight is non-zero, each agent's on the windows that
     count it (:func:`kinpred.models.masks.counted_agents`: under delayed coupling its target windows).
     """
-    from kinpred.losses import fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss, velocity_loss
+    from kinpred.losses import (fk_position_loss, fk_velocity_loss, geodesic_loss, link_length_loss,
+                                root_position_loss, velocity_loss)
 
     counted = counted_agents(mask)
     # under delayed coupling, (agent, the indices of the windows whose target it is) for each agent some window counts
@@ -129,9 +131,11 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     target = normalizer.normalize(features)
     model_losses, estimate = step_module(target, mask)
     terms = dict(model_losses)
-    total = sum(value * (weights.diffusion if name == "diffusion" else 1.0) for name, value in model_losses.items())
+    own_weights = {"diffusion": weights.diffusion, "mean_path": weights.mean_path, "mean_velocity": weights.mean_path}
+    total = sum(value * own_weights.get(name, 1.0) for name, value in model_losses.items())
     joint_space = {"fk_position": weights.fk_position, "fk_velocity": weights.fk_velocity,
-                   "geodesic": weights.geodesic, "link_length": weights.link_length}
+                   "root_position": weights.root_position, "geodesic": weights.geodesic,
+                   "link_length": weights.link_length}
     if any(joint_space.values()):
         # Only the frames the terms read are decoded (each frame decodes alone): the future, and for the velocity
         # term the last observed frame, from which siMLPe's velocity loss starts.
@@ -145,6 +149,8 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
         pairs = [(p.frames(future), t.frames(future)) for p, t in zip(decoded, states)]
         if weights.fk_position:
             terms["fk_position"] = sum(fk_position_loss(p, t) for p, t in pairs) / len(pairs)
+        if weights.root_position:
+            terms["root_position"] = sum(root_position_loss(p, t) for p, t in pairs) / len(pairs)
         if weights.fk_velocity:
             terms["fk_velocity"] = sum(fk_velocity_loss(p, t) for p, t in zip(decoded, states)) / len(states)
         if weights.geodesic:
