@@ -248,8 +248,9 @@ def test_cpu_long_plan_is_the_demo_with_six_times_the_training():
         else:
             assert (own["model"].pop("mean_path_width"), demos["model"].pop("mean_path_width")) == (0.34, 0.45)
             # the demo's mean path fitted in joint space; at cpu_long's budget the receiver was worse with it
-            fitted = [(own["losses"].pop(key), demos["losses"].pop(key)) for key in ("mean_path", "root_position")]
-            assert fitted == [(1.0, 0.0), (0.0, 20.0)]
+            keys = ("mean_path", "fk_velocity", "root_position")
+            fitted = [(own["losses"].pop(key), demos["losses"].pop(key)) for key in keys]
+            assert fitted == [(1.0, 0.0), (0.0, 100.0), (0.0, 20.0)]
         for document in (own, demos):
             del document["name"], document["train"]["epochs"], document["train"]["mirror"]
             del document["train"]["weight_decay"]
