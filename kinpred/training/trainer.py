@@ -132,7 +132,9 @@ def window_losses(step_module: nn.Module, codec, normalizer, weights, states: tu
     model_losses, estimate = step_module(target, mask)
     terms = dict(model_losses)
     own_weights = {"diffusion": weights.diffusion, "mean_path": weights.mean_path, "mean_velocity": weights.mean_path}
-    total = sum(value * own_weights.get(name, 1.0) for name, value in model_losses.items())
+    # a term weighted 0 is logged, not added: the backward pass need not run through it
+    total = sum((value * own_weights.get(name, 1.0) for name, value in model_losses.items()
+                 if own_weights.get(name, 1.0)), estimate.new_zeros(()))
     joint_space = {"fk_position": weights.fk_position, "fk_velocity": weights.fk_velocity,
                    "root_position": weights.root_position, "geodesic": weights.geodesic,
                    "link_length": weights.link_length}
